@@ -1,0 +1,186 @@
+"""The GT-Mb-Mf agent: networks, optimisers, buffer and schedule behind a step-based API.
+
+Both the in-process trainer and the ROS learner node drive it the same way, once per env step:
+``observe(...)`` then ``update()``; ``end_episode()`` at each training episode's end.  Every
+update re-reads the config and the schedule, so a live change (a ROS parameter) takes effect at
+the next update.
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+
+from . import ddpg
+from .config import Config, spec_by_name
+from .model_learning import model_step, refresh_normalizers
+from .networks import Actor, Critic, WorldModel
+from .planner import plan
+from .replay_buffer import ReplayBuffer
+from .schedule import FINETUNE, PRETRAIN, Schedule
+
+LR_FIELDS = {"actor_lr": "opt_actor", "critic_lr": "opt_critic", "model_lr": "opt_model"}
+
+
+class Agent:
+    """Owns every learned piece of GT-Mb-Mf and the order in which they are updated."""
+
+    def __init__(self, obs_dim: int, act_dim: int, act_low: np.ndarray, act_high: np.ndarray,
+                 cfg: Config, seed: int = 0) -> None:
+        self.cfg, self.obs_dim, self.act_dim = cfg, obs_dim, act_dim
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.gen = torch.Generator().manual_seed(seed + 1)
+        self.low = torch.as_tensor(act_low, dtype=torch.float32)
+        self.high = torch.as_tensor(act_high, dtype=torch.float32)
+        m, lc = cfg.model, cfg.learn
+        self.actor = Actor(obs_dim, act_dim, m.actor_hidden, self.low, self.high)
+        self.critic = Critic(obs_dim, act_dim, m.critic_hidden)
+        self.actor_t = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_t = copy.deepcopy(self.critic).requires_grad_(False)
+        self.model = WorldModel(obs_dim, act_dim, m.model_hidden, m.termination_head)
+        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=lc.actor_lr)
+        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=lc.critic_lr)
+        self.opt_model = torch.optim.Adam(self.model.parameters(), lr=lc.model_lr)
+        self.buffer = ReplayBuffer(obs_dim, act_dim, lc.buffer_size)
+        self.schedule = Schedule(cfg.schedule, max_horizon=int(spec_by_name()["horizon"].hi))
+        self.env_steps = 0
+        self.updates = 0
+        self.last_losses: dict[str, float] = {}
+
+    # -- acting --------------------------------------------------------------------------
+    @property
+    def algo(self) -> str:
+        return self.cfg.schedule.algo
+
+    def random_phase(self) -> bool:
+        """Stage 1 begins with uniformly random actions (Algorithm 1, line 4)."""
+        return self.schedule.stage == PRETRAIN and self.env_steps < self.cfg.learn.random_steps
+
+    def random_action(self) -> np.ndarray:
+        return self.rng.uniform(self.low.numpy(), self.high.numpy()).astype(np.float32)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
+        """Action for one observation: random phase, planner (algo=mpc) or mu(s) + noise."""
+        if explore and self.random_phase():
+            return self.random_action()
+        s = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
+        if self.algo == "mpc":
+            a = self.plan(s).action[0]
+        else:
+            a = self.actor(s)[0]
+        a = a.numpy()
+        if explore:
+            return self.add_noise(a)
+        return a.astype(np.float32)
+
+    def add_noise(self, a: np.ndarray) -> np.ndarray:
+        half = (self.high - self.low).numpy() / 2
+        noise = self.rng.normal(0.0, self.cfg.learn.exploration_noise, a.shape) * half
+        return np.clip(a + noise, self.low.numpy(), self.high.numpy()).astype(np.float32)
+
+    def plan(self, states: torch.Tensor):
+        p = self.cfg.planner
+        return plan(states, self.schedule.horizon, p.num_samples, self.model, self.actor,
+                    self.actor_t, self.critic_t, self.cfg.learn.gamma, self.low, self.high,
+                    p.terminal_value, p.include_policy, self.gen)
+
+    # -- learning ------------------------------------------------------------------------
+    def observe(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+                terminated: bool, truncated: bool) -> None:
+        self.buffer.add(obs, action, reward, next_obs, terminated, truncated,
+                        self.schedule.episode)
+        self.env_steps += 1
+
+    def uses_model(self) -> bool:
+        """Models train while they can still be used: before stage 3, or always for mpc/mve."""
+        if self.algo in ("mpc", "mve"):
+            return True
+        return self.algo != "ddpg" and self.schedule.stage != FINETUNE
+
+    def update(self) -> dict[str, float]:
+        """One env step's worth of updates (Algorithm 1, lines 18-27)."""
+        lc = self.cfg.learn
+        if len(self.buffer) < max(lc.learning_starts, 1):
+            return {}
+        losses: dict[str, float] = {}
+        if self.uses_model() and lc.model_updates_per_step > 0:
+            refresh_normalizers(self.model, self.buffer)
+            for _ in range(lc.model_updates_per_step):
+                losses.update(model_step(self.model, self.opt_model,
+                                         self.buffer.sample(lc.batch_size, self.rng)))
+        if self.algo == "mpc" and not self.cfg.planner.terminal_value:
+            self.last_losses = losses
+            return losses
+        for _ in range(lc.updates_per_step):
+            losses.update(self._actor_critic_step())
+        self.updates += 1
+        self.last_losses = losses
+        return losses
+
+    def _actor_critic_step(self) -> dict[str, float]:
+        lc, pc = self.cfg.learn, self.cfg.planner
+        batch = self.buffer.sample(lc.batch_size, self.rng)
+        if self.algo == "mve":
+            target = ddpg.mve_target(batch, self.actor_t, self.critic_t, self.model, lc.gamma,
+                                     lc.mve_horizon)
+        else:
+            target = ddpg.td_target(batch, self.actor_t, self.critic_t, lc.gamma)
+        out = {"critic_loss": ddpg.critic_step(self.critic, self.opt_critic, batch, target)}
+        if self.schedule.imitating:
+            states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
+            labels = self.plan(states).action
+            out["imitation_loss"] = ddpg.imitation_step(self.actor, self.opt_actor, states,
+                                                        labels)
+        else:
+            out["actor_loss"] = ddpg.dpg_step(self.actor, self.critic, self.opt_actor, batch.obs)
+        ddpg.soft_update(self.actor_t, self.actor, lc.tau)
+        ddpg.soft_update(self.critic_t, self.critic, lc.tau)
+        return out
+
+    def end_episode(self) -> None:
+        self.schedule.end_episode()
+
+    # -- live changes --------------------------------------------------------------------
+    def set_param(self, name: str, value) -> None:
+        """Apply a validated live change (config field, or the schedule's stage/horizon)."""
+        if name in ("stage", "horizon"):
+            self.schedule.set(**{name: int(value)})
+            return
+        self.cfg.set_flat(name, value)
+        if name in LR_FIELDS:
+            for group in getattr(self, LR_FIELDS[name]).param_groups:
+                group["lr"] = float(value)
+
+    # -- state ---------------------------------------------------------------------------
+    def actor_state(self) -> dict[str, torch.Tensor]:
+        return {k: v.detach().clone() for k, v in self.actor.state_dict().items()}
+
+    def state_dict(self) -> dict:
+        nets = ("actor", "critic", "actor_t", "critic_t", "model",
+                "opt_actor", "opt_critic", "opt_model")
+        return {
+            **{n: getattr(self, n).state_dict() for n in nets},
+            "buffer": self.buffer.state_dict(),
+            "schedule": self.schedule.state_dict(),
+            "counters": {"env_steps": self.env_steps, "updates": self.updates},
+            "rng": {"numpy": self.rng.bit_generator.state, "planner": self.gen.get_state(),
+                    "torch": torch.get_rng_state()},
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        for n in ("actor", "critic", "actor_t", "critic_t", "model",
+                  "opt_actor", "opt_critic", "opt_model"):
+            getattr(self, n).load_state_dict(state[n])
+        self.buffer.load_state_dict(state["buffer"])
+        self.schedule.load_state_dict(state["schedule"])
+        self.env_steps = int(state["counters"]["env_steps"])
+        self.updates = int(state["counters"]["updates"])
+        self.rng.bit_generator.state = state["rng"]["numpy"]
+        self.gen.set_state(state["rng"]["planner"])
+        torch.set_rng_state(state["rng"]["torch"])
+        for name, opt in LR_FIELDS.items():   # the config in force now decides learning rates
+            for group in getattr(self, opt).param_groups:
+                group["lr"] = getattr(self.cfg.learn, name)

@@ -1,0 +1,265 @@
+"""Typed configuration, one dataclass per concern.
+
+Every field carries its documentation and its valid range in ``metadata``; the same text and
+ranges become the ROS parameter descriptors (``gtmbmf_ros.nodes.params``) and the README table,
+so there is exactly one place where a knob is described.  Field names are unique across all
+sections so a flat ROS parameter name (``horizon``) maps to exactly one field.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import yaml
+
+
+def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
+         choices: tuple | None = None, read_only: bool = False, step: float | None = None) -> Any:
+    """A dataclass field with its documentation, range and live-change safety."""
+    meta = {"doc": doc, "range": (lo, hi), "choices": choices, "read_only": read_only,
+            "step": step}
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
+
+
+@dataclass
+class ModelConfig:
+    """Network shapes. Fixed once the networks exist, so read-only at runtime."""
+
+    actor_hidden: list = knob([256, 256], "Actor mu hidden layer widths.", read_only=True)
+    critic_hidden: list = knob([256, 256], "Critic Q hidden layer widths.", read_only=True)
+    model_hidden: list = knob([128], "Dynamics/reward/termination hidden widths "
+                              "(paper: one layer of 128).", read_only=True)
+    termination_head: bool = knob(False, "Learn P(terminated | s, a); the planner and MVE stop "
+                                  "adding reward after a predicted termination (beyond the "
+                                  "paper; for early-terminating tasks such as Hopper).",
+                                  read_only=True)
+
+
+@dataclass
+class LearnConfig:
+    """Gradient-update settings (all stages)."""
+
+    gamma: float = knob(0.99, "Discount factor gamma.", 0.0, 1.0, read_only=True)
+    tau: float = knob(0.005, "Soft target update rate for Q' and mu'.", 0.0, 1.0)
+    actor_lr: float = knob(1e-4, "Actor learning rate (paper: 1e-4).", 1e-7, 1.0)
+    critic_lr: float = knob(1e-3, "Critic learning rate (paper: 1e-3).", 1e-7, 1.0)
+    model_lr: float = knob(1e-3, "Dynamics/reward model learning rate (paper: 1e-3).", 1e-7, 1.0)
+    batch_size: int = knob(256, "Minibatch size for every update.", 1, 65536)
+    buffer_size: int = knob(1_000_000, "Replay buffer capacity (transitions).", 1, 100_000_000,
+                            read_only=True)
+    learning_starts: int = knob(256, "Env steps collected before the first update.", 1, 10_000_000)
+    random_steps: int = knob(1000, "Stage 1 starts with this many uniformly random actions.",
+                             0, 10_000_000)
+    updates_per_step: int = knob(1, "Actor/critic gradient updates per env step (UTD).", 0, 64)
+    model_updates_per_step: int = knob(1, "Dynamics/reward updates per env step.", 0, 64)
+    exploration_noise: float = knob(0.1, "Gaussian action noise std, as a fraction of the "
+                                    "half action range.", 0.0, 10.0)
+    mve_horizon: int = knob(2, "MVE: imagined steps in the critic target (paper: 2 worked).",
+                            1, 50)
+
+
+@dataclass
+class PlannerConfig:
+    """Random-shooting MPC (stage 2 labels, pure-MPC control)."""
+
+    num_samples: int = knob(20, "K: action sequences sampled per start state (paper: 20).",
+                            1, 100_000)
+    terminal_value: bool = knob(True, "Add gamma^H Q'(s_H, mu'(s_H)) to each score (off: the "
+                                "paper's original Mb-Mf planner).")
+    include_policy: bool = knob(False, "Beyond the paper: one of the K sequences is the target "
+                                "actor's own rollout, so a label is never worse than mu' "
+                                "under the model.")
+    plan_batch: int = knob(0, "Start states labelled per imitation update (0: the whole "
+                           "minibatch).", 0, 65536)
+
+
+@dataclass
+class ScheduleConfig:
+    """The three-stage GT-Mb-Mf schedule and the baselines that share its code."""
+
+    algo: str = knob("gtmbmf", "gtmbmf | ddpg (H = 0 throughout) | mbmf (fixed H for "
+                     "imitation_episodes, then a hard switch) | mpc (act with the planner) | "
+                     "mve (DDPG with model-based value expansion).", choices=ALGOS,
+                     read_only=True)
+    pretrain_episodes: int = knob(5, "E_p: model-free pre-training episodes (stage 1).",
+                                  0, 1_000_000)
+    horizon: int = knob(5, "H: planning horizon; at runtime, the current horizon. In stage 2, "
+                        "0 ends imitation (stage 3).", 0, 50)
+    reduce_every: int = knob(2, "E_rd: stage-2 episodes between horizon reductions by 1.",
+                             1, 1_000_000)
+    imitation_episodes: int = knob(10, "E_mb: length of the imitation stage for algo=mbmf.",
+                                   1, 1_000_000)
+
+
+@dataclass
+class TrainerConfig:
+    """In-process trainer and learner bookkeeping."""
+
+    env_id: str = knob("gtmbmf/MujocoPendulum-v0", "Gymnasium id of the task.", read_only=True)
+    seed: int = knob(0, "Seed for env, torch, numpy.", 0, 2**31 - 1, read_only=True)
+    total_steps: int = knob(20_000, "Env steps to train for.", 1, 10**10)
+    eval_every: int = knob(1, "Evaluate every this many training episodes (0: never).",
+                           0, 1_000_000)
+    eval_episodes: int = knob(10, "Deterministic episodes per evaluation.", 1, 1000)
+    out_dir: str = knob("runs/pendulum", "Run directory: CSVs, plot, checkpoints.",
+                        read_only=True)
+    checkpoint_every: int = knob(10, "Write a checkpoint every this many episodes (0: never).",
+                                 0, 1_000_000)
+    resume: bool = knob(False, "Continue from out_dir/checkpoint.pt if it exists.",
+                        read_only=True)
+    threads: int = knob(1, "torch intra-op threads (small MLPs run fastest on 1).", 1, 64,
+                        read_only=True)
+
+
+SECTIONS = {"model": ModelConfig, "learn": LearnConfig, "planner": PlannerConfig,
+            "schedule": ScheduleConfig, "trainer": TrainerConfig}
+
+
+@dataclass
+class Config:
+    """All sections together; YAML files mirror this nesting."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    learn: LearnConfig = field(default_factory=LearnConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    trainer: TrainerConfig = field(default_factory=TrainerConfig)
+
+    def flat(self) -> dict[str, Any]:
+        """Flat {field: value} over all sections (names are unique)."""
+        return {spec.name: getattr(getattr(self, spec.section), spec.name)
+                for spec in field_specs()}
+
+    def set_flat(self, name: str, value: Any) -> None:
+        """Set one field by its flat name, after validation."""
+        spec = spec_by_name()[name]
+        reason = spec.check(value)
+        if reason:
+            raise ValueError(reason)
+        setattr(getattr(self, spec.section), name, spec.coerce(value))
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One configurable field: what the ROS descriptor and README row are made from."""
+
+    section: str
+    name: str
+    type: type
+    default: Any
+    doc: str
+    lo: float | None
+    hi: float | None
+    choices: tuple | None
+    read_only: bool
+
+    def coerce(self, value: Any) -> Any:
+        if self.type is float and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        if self.type is list:
+            return list(value)
+        return value
+
+    def check(self, value: Any) -> str | None:
+        """Return why ``value`` is not acceptable, or None."""
+        ok_types = {float: (float, int), int: (int,), bool: (bool,), str: (str,),
+                    list: (list, tuple)}[self.type]
+        if isinstance(value, bool) and self.type is not bool:
+            return f"{self.name}: expected {self.type.__name__}, got bool"
+        if not isinstance(value, ok_types):
+            return f"{self.name}: expected {self.type.__name__}, got {type(value).__name__}"
+        if self.type in (int, float):
+            if value != value or value in (float("inf"), float("-inf")):
+                return f"{self.name}: must be finite"
+            if self.lo is not None and value < self.lo:
+                return f"{self.name}: {value} is below the minimum {self.lo}"
+            if self.hi is not None and value > self.hi:
+                return f"{self.name}: {value} is above the maximum {self.hi}"
+        if self.choices and value not in self.choices:
+            return f"{self.name}: {value!r} is not one of {', '.join(self.choices)}"
+        if self.type is list and not all(isinstance(v, int) and v > 0 for v in value):
+            return f"{self.name}: expected a list of positive integers"
+        return None
+
+
+def _annotation_type(f: dataclasses.Field) -> type:
+    return {"list": list, "bool": bool, "int": int, "float": float, "str": str}[str(f.type)]
+
+
+def field_specs() -> list[FieldSpec]:
+    """Every field of every section, in declaration order."""
+    specs = []
+    for section, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            lo, hi = f.metadata["range"]
+            specs.append(FieldSpec(section, f.name, _annotation_type(f), default,
+                                   f.metadata["doc"], lo, hi, f.metadata["choices"],
+                                   f.metadata["read_only"]))
+    return specs
+
+
+def spec_by_name() -> dict[str, FieldSpec]:
+    return {s.name: s for s in field_specs()}
+
+
+def iter_specs(section: str) -> Iterator[FieldSpec]:
+    return (s for s in field_specs() if s.section == section)
+
+
+def from_dict(data: dict[str, Any] | None) -> Config:
+    """Build a validated Config from nested {section: {field: value}}; unknown keys are errors."""
+    cfg = Config()
+    for section, values in (data or {}).items():
+        if section not in SECTIONS:
+            raise ValueError(f"unknown config section {section!r} (known: {', '.join(SECTIONS)})")
+        names = {s.name for s in iter_specs(section)}
+        for name, value in (values or {}).items():
+            if name not in names:
+                raise ValueError(f"unknown field {section}.{name}")
+            cfg.set_flat(name, value)
+    return cfg
+
+
+ROS_SHARED = "/**"
+
+
+def from_ros_params(data: dict[str, Any]) -> Config:
+    """Build a Config from a ROS 2 params file: the flat ``/**: ros__parameters:`` block.
+
+    The same file feeds ``--ros-args --params-file`` (every node reads the shared block, the
+    per-node blocks such as ``/sim`` hold node-only settings) and the in-process trainer.
+    """
+    cfg = Config()
+    shared = (data.get(ROS_SHARED) or {}).get("ros__parameters") or {}
+    for name, value in shared.items():
+        if name not in spec_by_name():
+            raise ValueError(f"unknown field {name} in the {ROS_SHARED} block")
+        cfg.set_flat(name, value)
+    return cfg
+
+
+def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> Config:
+    """Read a YAML config (``None``: defaults) and apply flat ``name=value`` overrides.
+
+    Accepts the nested ``{section: {field: value}}`` form and the ROS params-file form.
+    """
+    data = yaml.safe_load(Path(path).read_text()) if path else {}
+    is_ros = any(isinstance(v, dict) and "ros__parameters" in v for v in (data or {}).values())
+    cfg = from_ros_params(data) if is_ros else from_dict(data)
+    for name, value in (overrides or {}).items():
+        if name not in spec_by_name():
+            raise ValueError(f"unknown field {name}")
+        cfg.set_flat(name, value)
+    return cfg
+
+
+def to_dict(cfg: Config) -> dict[str, dict[str, Any]]:
+    return dataclasses.asdict(cfg)

@@ -1,0 +1,94 @@
+"""The four function approximators of GT-Mb-Mf: actor mu, critic Q, dynamics f, reward r."""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def mlp(inp: int, out: int, hidden: list[int], act: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers += [nn.Linear(inp, width), act()]
+        inp = width
+    layers.append(nn.Linear(inp, out))
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """Deterministic policy mu(s), squashed by tanh into the action box."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int],
+                 act_low: torch.Tensor | list, act_high: torch.Tensor | list) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim, act_dim, hidden)
+        low = torch.as_tensor(act_low, dtype=torch.float32)
+        high = torch.as_tensor(act_high, dtype=torch.float32)
+        self.register_buffer("scale", (high - low) / 2)
+        self.register_buffer("bias", (high + low) / 2)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs)) * self.scale + self.bias
+
+
+class Critic(nn.Module):
+    """Q(s, a)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int]) -> None:
+        super().__init__()
+        self.net = mlp(obs_dim + act_dim, 1, hidden)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, act], -1)).squeeze(-1)
+
+
+class Normalizer(nn.Module):
+    """Fixed affine (x - mean) / std, refreshed from replay-buffer statistics.
+
+    Buffers, not parameters: they travel in state_dict (checkpoints) but get no gradient.
+    """
+
+    def __init__(self, dim: int) -> None:
+        super().__init__()
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("std", torch.ones(dim))
+
+    def set(self, mean: torch.Tensor, std: torch.Tensor) -> None:
+        self.mean.copy_(mean)
+        self.std.copy_(std.clamp_min(1e-6))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
+
+    def inverse(self, x: torch.Tensor) -> torch.Tensor:
+        return x * self.std + self.mean
+
+
+class WorldModel(nn.Module):
+    """Learned dynamics s' = s + f(s, a), reward r(s, a) and optional termination logit.
+
+    Inputs are normalised with buffer statistics; the dynamics net predicts the normalised
+    state delta, the reward net the normalised reward (the paper's MSE losses (3)-(4), taken in
+    normalised units so every state dimension counts equally).
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int],
+                 termination_head: bool = False) -> None:
+        super().__init__()
+        self.in_norm = Normalizer(obs_dim + act_dim)
+        self.delta_norm = Normalizer(obs_dim)
+        self.reward_norm = Normalizer(1)
+        self.dynamics = mlp(obs_dim + act_dim, obs_dim, hidden)
+        self.reward = mlp(obs_dim + act_dim, 1, hidden)
+        self.termination = mlp(obs_dim + act_dim, 1, hidden) if termination_head else None
+
+    def features(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.in_norm(torch.cat([obs, act], -1))
+
+    def step(self, obs: torch.Tensor, act: torch.Tensor
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """Predicted (next_obs, reward, P(terminated) or None), in environment units."""
+        x = self.features(obs, act)
+        next_obs = obs + self.delta_norm.inverse(self.dynamics(x))
+        reward = self.reward_norm.inverse(self.reward(x)).squeeze(-1)
+        p_term = torch.sigmoid(self.termination(x)).squeeze(-1) if self.termination else None
+        return next_obs, reward, p_term

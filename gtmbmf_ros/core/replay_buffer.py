@@ -1,0 +1,121 @@
+"""Typed ring-buffer replay memory with the running statistics the world model normalises by."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Batch:
+    """A minibatch as float32 tensors; ``terminated`` is 1.0 where the episode truly ended."""
+
+    obs: torch.Tensor
+    action: torch.Tensor
+    reward: torch.Tensor
+    next_obs: torch.Tensor
+    terminated: torch.Tensor
+
+
+class RunningStats:
+    """Sum and sum of squares in float64: exact mean/std of everything ever added."""
+
+    def __init__(self, dim: int) -> None:
+        self.n = 0
+        self.sum = np.zeros(dim)
+        self.sumsq = np.zeros(dim)
+
+    def add(self, x: np.ndarray) -> None:
+        x = np.asarray(x, dtype=np.float64).reshape(-1, self.sum.shape[0])
+        self.n += x.shape[0]
+        self.sum += x.sum(0)
+        self.sumsq += (x * x).sum(0)
+
+    def mean_std(self) -> tuple[torch.Tensor, torch.Tensor]:
+        n = max(self.n, 1)
+        mean = self.sum / n
+        var = np.maximum(self.sumsq / n - mean * mean, 0.0)
+        return torch.as_tensor(mean, dtype=torch.float32), torch.as_tensor(np.sqrt(var),
+                                                                           dtype=torch.float32)
+
+    def state_dict(self) -> dict:
+        return {"n": self.n, "sum": torch.from_numpy(self.sum.copy()),
+                "sumsq": torch.from_numpy(self.sumsq.copy())}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.n = int(state["n"])
+        self.sum = state["sum"].numpy().astype(np.float64).copy()
+        self.sumsq = state["sumsq"].numpy().astype(np.float64).copy()
+
+
+FIELDS = ("obs", "action", "reward", "next_obs", "terminated", "truncated", "episode")
+
+
+class ReplayBuffer:
+    """Fixed-capacity FIFO of (s, a, r, s', terminated, truncated, episode) transitions."""
+
+    def __init__(self, obs_dim: int, act_dim: int, capacity: int) -> None:
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, obs_dim), np.float32)
+        self.action = np.zeros((capacity, act_dim), np.float32)
+        self.reward = np.zeros(capacity, np.float32)
+        self.next_obs = np.zeros((capacity, obs_dim), np.float32)
+        self.terminated = np.zeros(capacity, np.float32)
+        self.truncated = np.zeros(capacity, np.float32)
+        self.episode = np.zeros(capacity, np.int64)
+        self.pos = 0
+        self.size = 0
+        self.added = 0
+        self.in_stats = RunningStats(obs_dim + act_dim)
+        self.delta_stats = RunningStats(obs_dim)
+        self.reward_stats = RunningStats(1)
+
+    def __len__(self) -> int:
+        return self.size
+
+    def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
+            terminated: bool, truncated: bool, episode: int = 0) -> None:
+        i = self.pos
+        self.obs[i] = obs
+        self.action[i] = action
+        self.reward[i] = reward
+        self.next_obs[i] = next_obs
+        self.terminated[i] = float(terminated)
+        self.truncated[i] = float(truncated)
+        self.episode[i] = episode
+        self.pos = (i + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+        self.added += 1
+        self.in_stats.add(np.concatenate([self.obs[i], self.action[i]]))
+        self.delta_stats.add(self.next_obs[i] - self.obs[i])
+        self.reward_stats.add(np.array([self.reward[i]]))
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        idx = rng.integers(0, self.size, size=batch_size)
+        t = torch.from_numpy
+        return Batch(t(self.obs[idx]), t(self.action[idx]), t(self.reward[idx]),
+                     t(self.next_obs[idx]), t(self.terminated[idx]))
+
+    def ordered(self) -> dict[str, np.ndarray]:
+        """All held transitions, oldest first (for tests, bags and checkpoints)."""
+        order = (np.arange(self.size) + (self.pos if self.size == self.capacity else 0)) \
+            % self.capacity
+        return {name: getattr(self, name)[order] for name in FIELDS}
+
+    def state_dict(self) -> dict:
+        data = {name: torch.from_numpy(np.ascontiguousarray(v))
+                for name, v in self.ordered().items()}
+        return {"data": data, "added": self.added, "capacity": self.capacity,
+                "stats": {k: getattr(self, k).state_dict()
+                          for k in ("in_stats", "delta_stats", "reward_stats")}}
+
+    def load_state_dict(self, state: dict) -> None:
+        n = state["data"]["obs"].shape[0]
+        if n > self.capacity:
+            raise ValueError(f"checkpoint buffer holds {n} > capacity {self.capacity}")
+        for name in FIELDS:
+            getattr(self, name)[:n] = state["data"][name].numpy()
+        self.size, self.pos, self.added = n, n % self.capacity, int(state["added"])
+        for k, v in state["stats"].items():
+            getattr(self, k).load_state_dict(v)

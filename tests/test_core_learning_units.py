@@ -1,0 +1,146 @@
+"""World-model fitting, checkpoints and reproducibility of the agent."""
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from gtmbmf_ros.core.agent import Agent
+from gtmbmf_ros.core.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from gtmbmf_ros.core.config import Config
+from gtmbmf_ros.core.model_learning import model_step, refresh_normalizers
+from gtmbmf_ros.core.networks import WorldModel
+from gtmbmf_ros.core.replay_buffer import ReplayBuffer
+
+
+def test_dynamics_learning_fits_a_known_linear_system():
+    rng = np.random.default_rng(0)
+    torch.manual_seed(0)
+    A = np.array([[0.9, 0.2], [-0.1, 0.95]])
+    B = np.array([[0.0], [0.5]])
+    buf = ReplayBuffer(2, 1, 5000)
+    for _ in range(4000):
+        s, a = rng.normal(size=2), rng.uniform(-1, 1, size=1)
+        s2 = A @ s + B @ a
+        buf.add(s, a, float(-s @ s), s2, False, False)
+    model = WorldModel(2, 1, [64])
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    refresh_normalizers(model, buf)
+    for _ in range(1500):
+        model_step(model, opt, buf.sample(256, rng))
+    s = torch.tensor(rng.normal(size=(200, 2)), dtype=torch.float32)
+    a = torch.tensor(rng.uniform(-1, 1, size=(200, 1)), dtype=torch.float32)
+    with torch.no_grad():
+        pred, r, _ = model.step(s, a)
+    true = s @ torch.tensor(A.T, dtype=torch.float32) + a @ torch.tensor(B.T, dtype=torch.float32)
+    rel = (pred - true).pow(2).mean() / true.pow(2).mean()
+    assert rel < 1e-3, f"relative dynamics error {rel:.2e}"
+    r_true = -(s * s).sum(1)
+    assert (r - r_true).pow(2).mean() / r_true.var() < 0.05
+
+
+def small_cfg(**learn) -> Config:
+    cfg = Config()
+    cfg.model.actor_hidden = cfg.model.critic_hidden = [32, 32]
+    cfg.model.model_hidden = [32]
+    cfg.learn.batch_size, cfg.learn.learning_starts, cfg.learn.random_steps = 32, 32, 50
+    cfg.schedule.pretrain_episodes, cfg.schedule.horizon, cfg.schedule.reduce_every = 1, 3, 1
+    for k, v in learn.items():
+        setattr(cfg.learn, k, v)
+    return cfg
+
+
+def drive(agent: Agent, steps: int, seed: int = 0, episode_len: int = 40) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    actions = []
+    obs = rng.normal(size=3).astype(np.float32)
+    for t in range(steps):
+        a = agent.act(obs, explore=True)
+        nxt = (0.9 * obs + 0.1 * np.concatenate([a, a, a])).astype(np.float32)
+        agent.observe(obs, a, float(-np.sum(obs ** 2)), nxt, False, (t + 1) % episode_len == 0)
+        agent.update()
+        actions.append(a)
+        obs = nxt
+        if (t + 1) % episode_len == 0:
+            agent.end_episode()
+            obs = rng.normal(size=3).astype(np.float32)
+    return actions
+
+
+def make_agent(seed=0):
+    torch.manual_seed(seed)
+    return Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), small_cfg(),
+                 seed)
+
+
+def test_short_seeded_run_is_reproducible():
+    a1, a2 = make_agent(), make_agent()
+    x1, x2 = drive(a1, 200), drive(a2, 200)
+    assert np.array_equal(np.array(x1), np.array(x2))
+    for k, v in a1.actor.state_dict().items():
+        assert torch.equal(v, a2.actor.state_dict()[k])
+    assert a1.schedule.stage == 3, "the run should have walked through all stages"
+    a3 = Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), small_cfg(), 1)
+    assert not np.array_equal(np.array(drive(a3, 200)), np.array(x1))
+
+
+def test_checkpoint_round_trip_restores_outputs_schedule_and_future(tmp_path):
+    a = make_agent()
+    drive(a, 100)
+    save_checkpoint(tmp_path / "c.pt", {"agent": a.state_dict()})
+    b = Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), small_cfg(), 99)
+    b.load_state_dict(load_checkpoint(tmp_path / "c.pt")["agent"])
+    s = torch.randn(10, 3)
+    for net in ("actor", "critic", "actor_t", "critic_t"):
+        x = (s,) if "actor" in net else (s, torch.ones(10, 1))
+        assert torch.equal(getattr(a, net)(*x), getattr(b, net)(*x))
+    assert torch.equal(a.model.step(s, torch.ones(10, 1))[0], b.model.step(s, torch.ones(10, 1))[0])
+    assert b.schedule.state == a.schedule.state and len(b.buffer) == len(a.buffer)
+    assert b.env_steps == a.env_steps
+    # identical futures: optimiser moments, buffer, RNG states all came back
+    state = torch.get_rng_state()
+    fa = drive(a, 60, seed=5)
+    torch.set_rng_state(state)
+    fb = drive(b, 60, seed=5)
+    assert np.array_equal(np.array(fa), np.array(fb))
+
+
+def test_checkpoint_write_is_atomic_and_foreign_files_refused(tmp_path):
+    path = tmp_path / "c.pt"
+    save_checkpoint(path, {"x": torch.ones(3)})
+    assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]     # no temp file left behind
+    path.write_bytes(path.read_bytes()[:20])                      # torn file
+    with pytest.raises(CheckpointError):
+        load_checkpoint(path)
+    torch.save({"x": torch.ones(1)}, path)                        # a torch file, not ours
+    with pytest.raises(CheckpointError, match="format marker"):
+        load_checkpoint(path)
+
+
+class Evil:
+    def __reduce__(self):
+        return (open, ("/tmp/gtmbmf_evil_marker", "w"))
+
+
+def test_checkpoint_never_unpickles_code(tmp_path):
+    import os
+    marker = "/tmp/gtmbmf_evil_marker"
+    if os.path.exists(marker):
+        os.remove(marker)
+    path = tmp_path / "evil.pt"
+    torch.save({"format": "gtmbmf_ros-checkpoint-v1", "x": Evil()}, path,
+               pickle_module=pickle)
+    with pytest.raises(CheckpointError):
+        load_checkpoint(path)
+    assert not os.path.exists(marker)
+
+
+def test_live_param_changes_apply_to_optimisers_and_next_update():
+    a = make_agent()
+    a.set_param("actor_lr", 0.005)
+    assert a.opt_actor.param_groups[0]["lr"] == 0.005
+    a.set_param("batch_size", 16)
+    drive(a, 50)
+    with pytest.raises(ValueError, match="below the minimum"):
+        a.set_param("batch_size", 0)
+    assert a.cfg.learn.batch_size == 16
