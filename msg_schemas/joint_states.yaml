@@ -1,0 +1,11 @@
+# Wire contract: joint state of the simulated robot (robot_state_publisher / RViz compatible).
+topic: joint_states
+type: sensor_msgs/msg/JointState
+qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+publisher: sim
+subscribers: [recorder]
+units: {position: rad, velocity: rad/s, effort: N m}
+doc: >
+  Standard sensor_msgs/JointState: header.stamp = sim (or ROS) time, name = MJCF
+  joint names, position / velocity from MuJoCo qpos / qvel, effort = applied
+  actuator force. Published once per env step.
