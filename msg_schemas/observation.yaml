@@ -30,3 +30,8 @@ segments:
     units: "env-defined (pendulum: cos(theta), sin(theta) [1], theta_dot [rad/s])"
     doc: Observation vector exactly as the gymnasium env returns it.
     validation: {finite: true}
+  - label: eval
+    size: 1
+    units: flag
+    doc: 1 during an evaluation episode (the policy acts deterministically, no noise).
+    validation: {one_of: [0, 1]}

@@ -45,7 +45,7 @@ def main():
         rtts = []
         for seq in range(n):
             obs = np.array([seq, 1.0, -0.5])
-            msg = obs_s.encode(dict(seq=seq, episode=0, step=seq, obs=obs), DIMS)
+            msg = obs_s.encode(dict(seq=seq, episode=0, step=seq, obs=obs, eval=0), DIMS)
             t = time.time()
             last_pub = 0.0
             while seq not in replies:

@@ -12,8 +12,8 @@ from gtmbmf_ros.wire import (CAUSES, DropCounter, WireError, decode_status, deco
                              encode_status, encode_weights, load_schema, schema_names)
 
 DIMS = {"obs_dim": 3, "act_dim": 1}
-ALL = ["actor_weights", "clock", "command", "episode", "joint_states", "learner_status",
-       "observation", "reward", "sim_reset", "transition"]
+ALL = ["actor_weights", "clock", "command", "episode", "joint_states", "learner_progress",
+       "learner_status", "observation", "reward", "sim_reset", "transition"]
 
 
 def need_msgs():
@@ -57,7 +57,7 @@ def test_schema_contract_details():
     aw = load_schema("actor_weights")
     assert aw.qos == {"reliability": "reliable", "durability": "transient_local",
                       "history": "keep_last", "depth": 1}
-    assert load_schema("observation").labels == ("seq", "episode", "step", "obs")
+    assert load_schema("observation").labels == ("seq", "episode", "step", "obs", "eval")
     assert load_schema("command").labels == ("seq", "action")
     assert tr.sizes(DIMS)["obs"] == 3 and tr.total_size(DIMS) == 14
 
@@ -106,7 +106,7 @@ def test_transition_round_trip_and_layout_convention():
 
 
 @pytest.mark.parametrize("name,vals", [
-    ("observation", dict(seq=0, episode=0, step=0, obs=[1.0, 0.0, -3.0])),
+    ("observation", dict(seq=0, episode=0, step=0, obs=[1.0, 0.0, -3.0], eval=0)),
     ("command", dict(seq=7, action=[-2.0])),
     ("episode", {"episode": 3, "return": -123.5, "length": 200, "eval": 1,
                  "terminated": 0, "truncated": 1}),
@@ -127,7 +127,7 @@ def test_other_dims_and_received_message_copy():
     s = load_schema("observation")
     dims = {"obs_dim": 17, "act_dim": 6}
     obs = np.random.default_rng(0).normal(size=17)
-    m = s.encode(dict(seq=1, episode=0, step=3, obs=obs), dims)
+    m = s.encode(dict(seq=1, episode=0, step=3, obs=obs, eval=1), dims)
     # a message rebuilt like the rmw does on receive (fresh objects, array('d') data)
     m2 = Float64MultiArray(layout=m.layout, data=array.array("d", m.data))
     np.testing.assert_array_equal(s.decode(m2, dims)["obs"], obs)
@@ -365,15 +365,12 @@ def test_status_round_trip():
     assert msg.status[0].level == b"\x01"
 
 
-def test_codec_speed():
-    """Not a benchmark, a guard against per-element Python loops creeping in."""
+def test_codec_uses_the_buffer_fast_path():
+    """Structural guard against per-element loops (timings live in bench/wire_codec.py)."""
     need_msgs()
-    import timeit
-
     s = load_schema("observation")
     dims = {"obs_dim": 10_000, "act_dim": 1}
-    vals = dict(seq=1, episode=0, step=0, obs=np.ones(10_000))
-    m = s.encode(vals, dims)
-    enc = min(timeit.repeat(lambda: s.encode(vals, dims), number=20, repeat=3)) / 20
-    dec = min(timeit.repeat(lambda: s.decode(m, dims), number=20, repeat=3)) / 20
-    assert enc < 2e-3 and dec < 2e-3, (enc, dec)  # ~50 us / ~30 us measured
+    obs = np.arange(10_000, dtype=float)
+    m = s.encode(dict(seq=1, episode=0, step=0, obs=obs, eval=0), dims)
+    assert isinstance(m.data, array.array) and m.data.typecode == "d"
+    np.testing.assert_array_equal(s.decode(m, dims)["obs"], obs)

@@ -19,12 +19,12 @@ import yaml
 from .agent import Agent
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import Config, load_config, to_dict
+from .episodes import EVAL_SEED_OFFSET
 from .results import CsvLog, plot_learning_curve
 from .seeding import seed_everything
 
 EPISODE_FIELDS = ["episode", "env_steps", "return", "length", "stage", "horizon", "wall_s"]
 EVAL_FIELDS = ["episode", "env_steps", "eval_return", "eval_std", "stage", "horizon"]
-EVAL_SEED_OFFSET = 1_000_000
 
 
 def env_spaces(env) -> tuple[int, int, np.ndarray, np.ndarray]:

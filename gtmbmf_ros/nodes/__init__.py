@@ -1,0 +1,1 @@
+"""Thin rclpy adapters around gtmbmf_ros.core: messages in, core calls, messages out."""

@@ -1,0 +1,287 @@
+"""``learner`` node: transitions in, GT-Mb-Mf updates, actor weights and status out.
+
+Every training transition becomes ``Agent.observe`` + ``Agent.update`` (the in-process
+trainer's updates per env step); the sim is held back by ``learner_progress`` so the lag stays
+bounded. Training runs in its own callback group on a multi-threaded executor, so parameter
+services answer while it trains.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+
+from ..core.agent import Agent
+from ..core.bookkeeping import SourceState, check_sequence
+from ..core.checkpoint import load_checkpoint, save_checkpoint
+from ..core.config import Config, field_specs, to_dict
+from ..core.episodes import Episode, EpisodePlan
+from ..core.policy import actor_meta
+from ..core.results import CsvLog, plot_learning_curve
+from ..core.schedule import STAGE_NAMES
+from ..core.seeding import seed_everything
+from ..core.trainer import EPISODE_FIELDS, EVAL_FIELDS, env_spaces
+from ..envs import make_env
+from ..wire import DropCounter, WireError, encode_status, load_schema
+from .params import (NodeParam, ParamGate, config_checks, declare_config, declare_node_params,
+                     descriptor)
+from .runtime import run_node
+
+LEARNER_PARAMS = (
+    NodeParam("weights_every", int, 10, "Publish the actor every this many updates (and at every "
+              "stage change).", 1, 1_000_000),
+    NodeParam("status_period", float, 1.0, "Seconds between learner_status messages.",
+              0.05, 3600.0),
+    NodeParam("prefill_bags", tuple, (), "Bag folders whose training transitions pre-fill the "
+              "replay buffer at start (validated against msg_schemas).", read_only=True),
+    NodeParam("exit_when_done", bool, True, "Stop the node after total_steps training "
+              "transitions and the final evaluation (the launcher then stops the graph)."),
+)
+
+
+class LearnerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("learner")
+        self.cfg = Config()
+        names = [s.name for s in field_specs()]
+        declare_config(self, self.cfg, names)
+        self.p = declare_node_params(self, LEARNER_PARAMS)
+        self.declare_parameter("stage", 1, descriptor(NodeParam(
+            "stage", int, 1, "Current GT-Mb-Mf stage: 1 pre-training, 2 imitation, "
+            "3 fine-tuning. Set it (with horizon) to move the schedule.", 1, 3)))
+        tc = self.cfg.trainer
+        seed_everything(tc.seed, tc.threads)
+        env = make_env(tc.env_id)
+        obs_dim, act_dim, low, high = env_spaces(env)
+        env.close()
+        self.dims = {"obs_dim": obs_dim, "act_dim": act_dim}
+        self.agent = Agent(obs_dim, act_dim, low, high, self.cfg, seed=tc.seed)
+        self.lock = threading.RLock()
+        self.out = Path(tc.out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.ckpt_path = self.out / "checkpoint.pt"
+        self.plan = EpisodePlan(tc)
+        self.src = SourceState()
+        self.weights_version = 0
+        self.eval_return = float("nan")
+        self.exit_code = None
+        self.t0 = time.perf_counter()
+        self.drops = DropCounter(lambda m: self.get_logger().warning(m))
+        keep = self._restore()
+        self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS, keep)
+        self.evals = CsvLog(self.out / "evals.csv", EVAL_FIELDS, keep)
+        self.gate = ParamGate(self, {**config_checks(names), "stage": lambda v: None},
+                              self._validate, self._apply)
+        self.s_tr, self.s_prog, self.s_w, self.s_status = (
+            load_schema(n) for n in ("transition", "learner_progress", "actor_weights",
+                                     "learner_status"))
+        self.pub_w = self.create_publisher(self.s_w.msg_type(), self.s_w.topic,
+                                           self.s_w.qos_profile())
+        self.pub_prog = self.create_publisher(self.s_prog.msg_type(), self.s_prog.topic,
+                                              self.s_prog.qos_profile())
+        self.pub_status = self.create_publisher(self.s_status.msg_type(), self.s_status.topic,
+                                                self.s_status.qos_profile())
+        train = MutuallyExclusiveCallbackGroup()
+        self.create_subscription(self.s_tr.msg_type(), self.s_tr.topic, self.on_transition,
+                                 self.s_tr.qos_profile(), callback_group=train)
+        self.create_timer(self.p["status_period"], self.publish_status,
+                          callback_group=MutuallyExclusiveCallbackGroup())
+        self.gate.mirror(self._schedule_params())
+        self.publish_weights()
+        self.publish_progress()
+        self.get_logger().info(
+            f"learner ready: {tc.env_id}, algo {self.cfg.schedule.algo}, "
+            f"buffer {len(self.agent.buffer)}, stage {self.agent.schedule.stage}, "
+            f"H {self.agent.schedule.horizon}")
+
+    # -- start-up ------------------------------------------------------------------------
+    def _restore(self) -> int | None:
+        tc = self.cfg.trainer
+        if tc.resume and self.ckpt_path.exists():
+            payload = load_checkpoint(self.ckpt_path)
+            self.agent.load_state_dict(payload["agent"])
+            lp = payload["learner"]
+            self.plan.train_episodes = int(lp["train_episodes"])
+            self.plan.train_steps = int(lp["train_steps"])
+            self.src.ingested = int(lp["ingested"])
+            self.weights_version = int(lp["weights_version"])
+            self.plan.skip_pending_eval()     # the sim decides; we resume mid-run
+            self.get_logger().info(f"resumed from {self.ckpt_path}: episode "
+                                   f"{self.plan.train_episodes}, buffer {len(self.agent.buffer)}")
+            return self.plan.train_episodes
+        if self.p["prefill_bags"]:
+            from ..bags.replay import prefill_buffer
+            counts = prefill_buffer(self.agent.buffer, list(self.p["prefill_bags"]))
+            self.get_logger().info(f"pre-filled from bags: {counts}")
+        return None
+
+    # -- parameters ----------------------------------------------------------------------
+    def _schedule_params(self) -> dict:
+        sch = self.agent.schedule
+        return {"stage": sch.stage, "horizon": sch.horizon}
+
+    def _validate(self, changes: dict) -> str | None:
+        if "stage" in changes or "horizon" in changes:
+            with self.lock:
+                return self.agent.schedule.check(changes.get("stage"), changes.get("horizon"))
+        return None
+
+    def _apply(self, changes: dict) -> None:
+        with self.lock:
+            sched = {k: int(changes.pop(k)) for k in ("stage", "horizon") if k in changes}
+            if sched:
+                self.agent.schedule.set(**sched)
+            for name, value in changes.items():
+                self.agent.set_param(name, list(value) if isinstance(value, tuple) else value)
+        if sched:
+            self.get_logger().info(f"schedule set from outside: {self._schedule_params()}")
+            self.gate.mirror(self._schedule_params())
+
+    # -- the hot path --------------------------------------------------------------------
+    def on_transition(self, msg) -> None:
+        try:
+            t = self.s_tr.decode(msg, self.dims)
+        except WireError as exc:
+            self.drops.drop("transition", exc)
+            return
+        src = self.src
+        if check_sequence(src, t["seq"]) == "restart":
+            self.get_logger().warning(f"transition seq went back to {t['seq']}: sim restarted")
+        if src.open_episode is not None and (t["episode"], bool(t["eval"])) != \
+                (src.open_episode, src.open_eval):
+            self._close_broken_episode()
+        src.open_episode, src.open_eval = t["episode"], bool(t["eval"])
+        src.ep_return += t["reward"]
+        src.ep_length += 1
+        done = bool(t["terminated"] or t["truncated"])
+        if t["eval"]:
+            if done:
+                self._end_eval_episode()
+            return
+        with self.lock:
+            a = self.agent
+            before = (a.random_phase(), a.schedule.stage, a.updates)
+            a.observe(t["obs"], t["action"], t["reward"], t["next_obs"],
+                      bool(t["terminated"]), bool(t["truncated"]))
+            a.update()
+            src.ingested += 1
+            if done:
+                self._end_train_episode()
+            changed = before[:2] != (a.random_phase(), a.schedule.stage)
+            due = a.updates != before[2] and a.updates % self.p["weights_every"] == 0
+        if changed or due:
+            self.publish_weights()
+        self.publish_progress()
+
+    def _close_broken_episode(self) -> None:
+        """The stream moved to another episode without ending this one (sim restart/reset)."""
+        src = self.src
+        src.broken_episodes += 1
+        self.get_logger().warning(f"episode {src.open_episode} ended without a final "
+                                  f"transition: kept its {src.ep_length} steps, closed it")
+        if src.open_eval:
+            src.ep_return, src.ep_length, src.open_episode = 0.0, 0, None
+            return
+        with self.lock:
+            self._end_train_episode()
+
+    def _end_train_episode(self) -> None:
+        src, sch = self.src, self.agent.schedule
+        self.agent.end_episode()
+        self.plan.done(Episode(False, self.plan.train_episodes, 0), src.ep_length)
+        self.episodes.write({"episode": self.plan.train_episodes - 1,
+                             "env_steps": src.ingested, "return": src.ep_return,
+                             "length": src.ep_length, "stage": sch.stage,
+                             "horizon": sch.horizon,
+                             "wall_s": round(time.perf_counter() - self.t0, 3)})
+        self.get_logger().info(f"episode {self.plan.train_episodes} return {src.ep_return:8.1f} "
+                               f"stage {sch.stage} H {sch.horizon} steps {src.ingested}")
+        src.ep_return, src.ep_length, src.open_episode = 0.0, 0, None
+        every = self.cfg.trainer.checkpoint_every
+        if every and self.plan.train_episodes % every == 0:
+            self.checkpoint()
+        self.gate.mirror(self._schedule_params())
+        self._maybe_finish()
+
+    def _end_eval_episode(self) -> None:
+        src = self.src
+        src.eval_returns.append(src.ep_return)
+        src.ep_return, src.ep_length, src.open_episode = 0.0, 0, None
+        if len(src.eval_returns) < self.cfg.trainer.eval_episodes:
+            return
+        self.eval_return = float(np.mean(src.eval_returns))
+        sch = self.agent.schedule
+        self.evals.write({"episode": self.plan.train_episodes, "env_steps": src.ingested,
+                          "eval_return": self.eval_return,
+                          "eval_std": float(np.std(src.eval_returns)),
+                          "stage": sch.stage, "horizon": sch.horizon})
+        self.get_logger().info(f"eval after {src.ingested} steps: {self.eval_return:8.1f}")
+        src.eval_returns = []
+        for _ in range(self.cfg.trainer.eval_episodes):
+            self.plan.done(Episode(True, self.plan.eval_blocks, 0), 0)
+        self._maybe_finish()
+
+    def _maybe_finish(self) -> None:
+        if self.p["exit_when_done"] and self.plan.next() is None:
+            self.get_logger().info(f"run complete: {self.src.ingested} training steps")
+            self.exit_code = 0
+
+    # -- outputs -------------------------------------------------------------------------
+    def publish_weights(self) -> None:
+        with self.lock:
+            state = {k: v.numpy() for k, v in self.agent.actor_state().items()}
+            meta = actor_meta(self.agent)
+        self.weights_version += 1
+        self.pub_w.publish(self.s_w.encode({"version": self.weights_version, "meta": meta,
+                                            "state": state}))
+
+    def publish_progress(self) -> None:
+        self.pub_prog.publish(self.s_prog.encode({"ingested": self.src.ingested,
+                                                  "episode": self.agent.schedule.episode}))
+
+    def status_values(self) -> dict:
+        a, sch = self.agent, self.agent.schedule
+        return {"stage": sch.stage, "stage_name": STAGE_NAMES[sch.stage],
+                "horizon": sch.horizon, "e_rd": self.cfg.schedule.reduce_every,
+                "episode": sch.episode, "buffer_size": len(a.buffer), "env_steps": a.env_steps,
+                "updates": a.updates, "eval_return": self.eval_return,
+                "weights_version": self.weights_version, "lost": self.src.lost,
+                "broken_episodes": self.src.broken_episodes,
+                "refused_params": self.gate.refused, **a.last_losses, **self.drops.as_dict()}
+
+    def publish_status(self) -> None:
+        self.publish_progress()            # doubles as a heartbeat for sims that join late
+        self.pub_status.publish(encode_status(self.status_values(), "gtmbmf_ros/learner",
+                                              stamp=self.get_clock().now().to_msg()))
+
+    def checkpoint(self) -> None:
+        with self.lock:
+            save_checkpoint(self.ckpt_path, {
+                "agent": self.agent.state_dict(), "config": to_dict(self.cfg),
+                "learner": {"train_episodes": self.plan.train_episodes,
+                            "train_steps": self.plan.train_steps,
+                            "ingested": self.src.ingested,
+                            "weights_version": self.weights_version}})
+
+    def close(self) -> None:
+        """Final checkpoint and plot, on every way out."""
+        if self.cfg.trainer.checkpoint_every:
+            self.checkpoint()
+        try:
+            plot_learning_curve(self.out / "episodes.csv", self.out / "evals.csv",
+                                self.out / "curve.png",
+                                f"{self.cfg.trainer.env_id} {self.cfg.schedule.algo} (ROS)")
+        except Exception as exc:  # a plot must never lose the checkpoint
+            self.get_logger().warning(f"plot failed: {exc}")
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(LearnerNode, args, threads=3)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

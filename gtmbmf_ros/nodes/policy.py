@@ -1,0 +1,75 @@
+"""``policy`` node: observations in, commands out, from the latest actor the learner sent."""
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from ..core.config import Config
+from ..core.policy import RemotePolicy
+from ..envs import make_env
+from ..wire import DropCounter, WireError, load_schema
+from .params import NodeParam, declare_config, declare_node_params
+from .runtime import run_node
+
+POLICY_PARAMS = (
+    NodeParam("explore", bool, True, "Exploration noise (and the random phase) on training "
+              "episodes; evaluation episodes always act deterministically."),
+    NodeParam("policy_seed", int, 12345, "Seed of the exploration noise.", 0, 2**31 - 1,
+              read_only=True),
+)
+
+
+class PolicyNode(Node):
+    def __init__(self) -> None:
+        super().__init__("policy")
+        self.cfg = Config()
+        declare_config(self, self.cfg, ("env_id",))
+        self.p = declare_node_params(self, POLICY_PARAMS)
+        env = make_env(self.cfg.trainer.env_id)   # only for the spaces
+        self.dims = {"obs_dim": env.observation_space.shape[0],
+                     "act_dim": env.action_space.shape[0]}
+        self.policy = RemotePolicy(env.action_space.low, env.action_space.high,
+                                   self.p["policy_seed"])
+        env.close()
+        self.drops = DropCounter(lambda m: self.get_logger().warning(m))
+        self.s_obs, self.s_cmd, self.s_w = (load_schema(n) for n in
+                                            ("observation", "command", "actor_weights"))
+        self.pub = self.create_publisher(self.s_cmd.msg_type(), self.s_cmd.topic,
+                                         self.s_cmd.qos_profile())
+        self.create_subscription(self.s_obs.msg_type(), self.s_obs.topic, self.on_obs,
+                                 self.s_obs.qos_profile())
+        self.create_subscription(self.s_w.msg_type(), self.s_w.topic, self.on_weights,
+                                 self.s_w.qos_profile())
+        self.add_on_set_parameters_callback(self._on_set)
+        self.exit_code = None
+
+    def _on_set(self, params):
+        from rcl_interfaces.msg import SetParametersResult
+        for p in params:
+            if p.name == "explore":
+                self.p["explore"] = bool(p.value)
+        return SetParametersResult(successful=True)
+
+    def on_obs(self, msg) -> None:
+        try:
+            o = self.s_obs.decode(msg, self.dims)
+        except WireError as exc:
+            self.drops.drop("observation", exc)
+            return
+        action = self.policy.act(o["obs"], explore=self.p["explore"] and not o["eval"])
+        self.pub.publish(self.s_cmd.encode({"seq": o["seq"], "action": action}, self.dims))
+
+    def on_weights(self, msg) -> None:
+        try:
+            w = self.s_w.decode(msg)
+            self.policy.load(w["version"], w["meta"], w["state"])
+        except (WireError, ValueError, RuntimeError, KeyError) as exc:
+            self.drops.drop("actor_weights", exc if isinstance(exc, WireError)
+                            else WireError("shape", str(exc)))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PolicyNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

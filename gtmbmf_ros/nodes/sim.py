@@ -1,0 +1,253 @@
+"""``sim`` node: a gymnasium/MuJoCo environment on the ROS graph.
+
+Publishes observation, reward, joint_states, transition, episode (and /clock); takes commands;
+offers ``sim/reset``.  Lockstep mode advances only when the command for the current
+observation arrived, and waits while the learner is more than ``max_lag`` transitions behind,
+so the loop does what the in-process trainer does.  Real-time mode steps at ``control_rate``
+holding the last command, like a real robot.  The episode protocol (train/eval, seeds, end)
+is core's EpisodePlan, the same object the trainer follows.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from rclpy.node import Node
+
+from ..core.config import Config, load_config
+from ..core.episodes import EVAL_SEED_OFFSET, Episode, EpisodePlan
+from ..envs import make_env
+from ..envs.factory import joint_state
+from ..wire import DropCounter, WireError, load_schema
+from .params import NodeParam, declare_config, declare_node_params
+from .runtime import run_node
+
+CONFIG_NAMES = ("env_id", "seed", "total_steps", "eval_every", "eval_episodes")
+SIM_PARAMS = (
+    NodeParam("lockstep", bool, True, "Advance only when the command for the current "
+              "observation arrived (off: real-time at control_rate, zero-order hold).",
+              read_only=True),
+    NodeParam("publish_clock", bool, True, "Publish /clock with the sim time of each step so "
+              "use_sim_time nodes (and bag timestamps) follow the simulation."),
+    NodeParam("control_rate", float, 20.0, "Real-time mode: env steps per second (Hz).",
+              0.1, 10_000.0, read_only=True),
+    NodeParam("max_lag", int, 1, "Lockstep: publish the next observation only while the learner "
+              "is at most this many training transitions behind.", 0, 1_000_000),
+    NodeParam("wait_for_learner", bool, True, "Lockstep: apply max_lag (off: run the loop "
+              "without a learner, e.g. to record a fixed policy)."),
+    NodeParam("resync_after", float, 5.0, "Lockstep: if the learner's progress has not moved "
+              "for this many seconds while the sim waits, accept the loss (counted) and go on, "
+              "so a restarted learner never deadlocks the loop.", 0.1, 3600.0),
+    NodeParam("resend_after", float, 0.5, "Lockstep: re-publish the observation when no "
+              "command came for this many seconds (lost message, restarted policy).",
+              0.01, 60.0),
+)
+
+
+class SimNode(Node):
+    def __init__(self, cfg: Config | None = None) -> None:
+        super().__init__("sim")
+        self.cfg = cfg or Config()
+        declare_config(self, self.cfg, CONFIG_NAMES)
+        self.p = declare_node_params(self, SIM_PARAMS)
+        tc = self.cfg.trainer
+        self.envs = {False: make_env(tc.env_id, seed=tc.seed),
+                     True: make_env(tc.env_id, seed=tc.seed + EVAL_SEED_OFFSET)}
+        env = self.envs[False]
+        self.dims = {"obs_dim": env.observation_space.shape[0],
+                     "act_dim": env.action_space.shape[0]}
+        self.low, self.high = env.action_space.low, env.action_space.high
+        self.dt = float(getattr(env.unwrapped, "dt", 0.05))
+        self.plan = EpisodePlan(tc)
+        self.drops = DropCounter(lambda m: self.get_logger().warning(m))
+        self.schemas = {n: load_schema(n) for n in
+                        ("observation", "command", "reward", "transition", "episode",
+                         "learner_progress", "joint_states", "clock")}
+        pub = {n: self.create_publisher(self.schemas[n].msg_type(), self.schemas[n].topic,
+                                        self.schemas[n].qos_profile())
+               for n in ("observation", "reward", "transition", "episode", "joint_states")}
+        self.pub = pub
+        self.clock_pub = (self.create_publisher(self.schemas["clock"].msg_type(), "/clock",
+                                                self.schemas["clock"].qos_profile())
+                          if self.p["publish_clock"] else None)
+        s = self.schemas["command"]
+        self.create_subscription(s.msg_type(), s.topic, self.on_command, s.qos_profile())
+        s = self.schemas["learner_progress"]
+        self.create_subscription(s.msg_type(), s.topic, self.on_progress, s.qos_profile())
+        from std_srvs.srv import Trigger
+        self.create_service(Trigger, "sim/reset", self.on_reset)
+        self.seq = 0                 # observations published (train and eval)
+        self.sim_steps = 0           # env steps taken (drives /clock)
+        self.sent_train = 0          # training transitions published
+        self.ingested = 0            # learner_progress
+        self.stale_commands = 0
+        self.physics_errors = 0
+        self.pending = False
+        self.learner_seen = False
+        self.last_progress = time.monotonic()
+        self.resyncs = 0
+        self.last_offer = 0.0
+        self.latest_action = np.zeros(self.dims["act_dim"])
+        self.exit_code = None
+        self.episode: Episode | None = None
+        self.awaiting: int | None = None
+        self.start_episode()
+        if self.p["lockstep"]:
+            self.create_timer(self.p["resend_after"] / 2, self.resend)
+        else:
+            self.create_timer(1.0 / self.p["control_rate"], self.realtime_tick)
+        self.get_logger().info(f"sim ready: {tc.env_id}, lockstep={self.p['lockstep']}, "
+                               f"{tc.total_steps} training steps")
+
+    # -- episodes ------------------------------------------------------------------------
+    def start_episode(self) -> None:
+        self.episode = self.plan.next()
+        if self.episode is None:
+            self.get_logger().info(f"run complete: {self.plan.train_steps} training steps")
+            self.awaiting = None
+            return
+        env = self.envs[self.episode.eval]
+        self.obs, _ = env.reset(seed=self.episode.seed)
+        self.step_in_ep, self.ep_return = 0, 0.0
+        self.offer()
+
+    def lagging(self) -> bool:
+        """Lockstep back-pressure: no learner yet, or it is more than max_lag behind."""
+        if not (self.p["lockstep"] and self.p["wait_for_learner"]):
+            return False
+        return not self.learner_seen or (not self.episode.eval and
+                                         self.sent_train - self.ingested > self.p["max_lag"])
+
+    def offer(self) -> None:
+        """Publish the current observation unless the learner is too far behind."""
+        if self.episode is None:
+            return
+        if self.lagging():
+            self.pending = True
+            return
+        self.pending = False
+        self.awaiting = self.seq
+        self.last_offer = time.monotonic()
+        self.pub["observation"].publish(self.schemas["observation"].encode(
+            {"seq": self.seq, "episode": self.episode.index, "step": self.step_in_ep,
+             "obs": self.obs, "eval": int(self.episode.eval)}, self.dims))
+
+    def resend(self) -> None:
+        now = time.monotonic()
+        if self.episode is None:
+            return
+        if self.pending and self.learner_seen and \
+                now - self.last_progress > self.p["resync_after"]:
+            self.resyncs += 1
+            self.get_logger().warning(
+                f"learner stuck at {self.ingested} of {self.sent_train} transitions for "
+                f"{self.p['resync_after']} s (restarted?): resynchronising")
+            self.sent_train = self.ingested
+            self.last_progress = now
+            self.offer()
+        elif not self.pending and self.awaiting is not None and \
+                now - self.last_offer > self.p["resend_after"]:
+            self.offer()
+
+    # -- inputs --------------------------------------------------------------------------
+    def on_progress(self, msg) -> None:
+        try:
+            ingested = self.schemas["learner_progress"].decode(msg)["ingested"]
+        except WireError as exc:
+            self.drops.drop("learner_progress", exc)
+            return
+        if ingested != self.ingested or not self.learner_seen:
+            self.last_progress = time.monotonic()
+        self.ingested, self.learner_seen = ingested, True
+        if self.pending and not self.lagging():
+            self.offer()
+
+    def on_command(self, msg) -> None:
+        try:
+            cmd = self.schemas["command"].decode(msg, self.dims,
+                                                 allow_plain=not self.p["lockstep"])
+        except WireError as exc:
+            self.drops.drop("command", exc)
+            return
+        if not self.p["lockstep"]:
+            self.latest_action = cmd["action"]
+            return
+        if self.episode is None or cmd.get("seq") != self.awaiting:
+            self.stale_commands += 1      # a resend's duplicate answer, or a late one
+            return
+        self.awaiting = None
+        self.step(cmd["action"])
+
+    def realtime_tick(self) -> None:
+        if self.episode is not None:
+            self.step(self.latest_action)
+
+    def on_reset(self, request, response):
+        if self.episode is None:
+            response.success, response.message = False, "run complete"
+            return response
+        self.finish_episode(terminated=False, truncated=True)
+        response.success, response.message = True, "episode truncated; next episode started"
+        return response
+
+    # -- stepping ------------------------------------------------------------------------
+    def step(self, action: np.ndarray) -> None:
+        ep = self.episode
+        env = self.envs[ep.eval]
+        action = np.clip(np.asarray(action, np.float64), self.low, self.high)
+        next_obs, reward, term, trunc, info = env.step(action.astype(np.float32))
+        if "physics_error" in info:
+            self.physics_errors += 1
+            self.get_logger().warning(f"physics error, episode ended: {info['physics_error']}")
+        self.sim_steps += 1
+        self.step_in_ep += 1
+        self.ep_return += float(reward)
+        if not ep.eval:
+            self.sent_train += 1
+            if self.plan.train_steps + self.step_in_ep >= self.cfg.trainer.total_steps:
+                trunc = True            # the run's budget ends this episode
+        stamp = self.publish_clock()
+        self.pub["transition"].publish(self.schemas["transition"].encode(
+            {"seq": self.seq, "episode": ep.index, "step": self.step_in_ep - 1, "obs": self.obs,
+             "action": action, "reward": float(reward), "next_obs": next_obs,
+             "terminated": int(bool(term)), "truncated": int(bool(trunc)),
+             "eval": int(ep.eval)}, self.dims))
+        self.pub["reward"].publish(self.schemas["reward"].encode({"data": float(reward)}))
+        self.publish_joints(env, stamp)
+        self.seq += 1
+        self.obs = next_obs
+        if term or trunc:
+            self.finish_episode(bool(term), bool(trunc))
+        else:
+            self.offer()
+
+    def finish_episode(self, terminated: bool, truncated: bool) -> None:
+        ep = self.episode
+        self.pub["episode"].publish(self.schemas["episode"].encode(
+            {"episode": ep.index, "return": self.ep_return, "length": self.step_in_ep,
+             "eval": int(ep.eval), "terminated": int(terminated), "truncated": int(truncated)}))
+        self.plan.done(ep, self.step_in_ep)
+        self.start_episode()
+
+    def publish_clock(self):
+        from builtin_interfaces.msg import Time
+        ns = int(round(self.sim_steps * self.dt * 1e9))
+        stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(self.schemas["clock"].msg_type()(clock=stamp))
+        return stamp
+
+    def publish_joints(self, env, stamp) -> None:
+        names, pos, vel = joint_state(env)
+        msg = self.schemas["joint_states"].msg_type()()
+        msg.header.stamp = stamp
+        msg.name, msg.position, msg.velocity = names, pos.tolist(), vel.tolist()
+        self.pub["joint_states"].publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SimNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
