@@ -13,12 +13,18 @@ doc: >
   drop counts appear as `dropped/<topic>/<cause>`. Remap to /diagnostics for
   rqt_runtime_monitor.
 keys:
-  - {key: stage, units: enum, doc: "schedule stage name (e.g. warmup, model, planning)"}
-  - {key: horizon, units: steps, doc: current planning horizon}
-  - {key: e_rd, units: dimensionless, doc: model rollout error estimate used by the schedule}
-  - {key: episode, units: count, doc: episodes seen}
+  - {key: stage, units: enum, doc: "GT-Mb-Mf stage: 1 pre-training, 2 imitation, 3 fine-tuning"}
+  - {key: stage_name, units: text, doc: "pretrain | imitation | finetune"}
+  - {key: horizon, units: steps, doc: current planning horizon H}
+  - {key: e_rd, units: episodes, doc: "E_rd: stage-2 episodes between horizon reductions"}
+  - {key: episode, units: count, doc: training episodes finished (all sources)}
   - {key: buffer_size, units: transitions, doc: replay buffer size}
-  - {key: "loss/<name>", units: loss, doc: latest losses, one key per loss}
-  - {key: eval_return, units: reward, doc: last evaluation return (nan if none yet)}
+  - {key: env_steps, units: transitions, doc: training transitions observed}
+  - {key: updates, units: count, doc: update() calls that trained the actor-critic}
+  - {key: "<name>_loss", units: loss, doc: "latest losses: critic_loss, actor_loss or imitation_loss, dynamics_loss, reward_loss"}
+  - {key: eval_return, units: reward, doc: last evaluation mean return (nan if none yet)}
   - {key: weights_version, units: count, doc: last actor_weights version published}
+  - {key: lost, units: count, doc: transitions missing (gaps in seq)}
+  - {key: broken_episodes, units: count, doc: episodes closed because the stream moved on (sim restart / reset)}
+  - {key: refused_params, units: count, doc: parameter changes refused}
   - {key: "dropped/<topic>/<cause>", units: count, doc: messages rejected by the codec, see DropCounter}

@@ -82,10 +82,16 @@ class Schedule:
                     st.stage = FINETUNE
 
     # -- setting from outside ------------------------------------------------------------
+    def _resolve(self, stage: int | None, horizon: int | None) -> tuple[int, int]:
+        """The (stage, horizon) a change means; horizon 0 alone in stage 2 ends imitation."""
+        if stage is None and horizon == 0 and self.stage == IMITATION and self.cfg.algo != "mpc":
+            stage = FINETUNE
+        return (self.stage if stage is None else stage,
+                self.horizon if horizon is None else horizon)
+
     def check(self, stage: int | None = None, horizon: int | None = None) -> str | None:
         """Why the (stage, horizon) combination would be inconsistent, or None."""
-        stage = self.stage if stage is None else stage
-        horizon = self.horizon if horizon is None else horizon
+        stage, horizon = self._resolve(stage, horizon)
         if stage not in STAGE_NAMES:
             return f"stage must be 1, 2 or 3, not {stage}"
         if not 0 <= horizon <= self.max_horizon:
@@ -103,15 +109,10 @@ class Schedule:
 
         Setting horizon 0 during stage 2 ends imitation (stage 3), as the schedule would.
         """
-        if stage is None and horizon == 0 and self.stage == IMITATION and self.cfg.algo != "mpc":
-            stage = FINETUNE
         reason = self.check(stage, horizon)
         if reason:
             raise ValueError(reason)
-        if stage is not None:
-            self.state.stage = stage
-        if horizon is not None:
-            self.state.horizon = horizon
+        self.state.stage, self.state.horizon = self._resolve(stage, horizon)
         self.state.since_change = 0
 
     def state_dict(self) -> dict:

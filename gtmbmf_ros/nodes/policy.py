@@ -6,8 +6,8 @@ from rclpy.node import Node
 from ..core.config import Config
 from ..core.policy import RemotePolicy
 from ..envs import make_env
-from ..wire import DropCounter, WireError, load_schema
-from .params import NodeParam, declare_config, declare_node_params
+from ..wire import DropCounter, WireError, encode_status, load_schema
+from .params import NodeParam, ParamGate, declare_config, declare_node_params
 from .runtime import run_node
 
 POLICY_PARAMS = (
@@ -39,15 +39,20 @@ class PolicyNode(Node):
                                  self.s_obs.qos_profile())
         self.create_subscription(self.s_w.msg_type(), self.s_w.topic, self.on_weights,
                                  self.s_w.qos_profile())
-        self.add_on_set_parameters_callback(self._on_set)
+        self.gate = ParamGate(self, {p.name: p.check for p in POLICY_PARAMS},
+                              lambda changes: None, self.p.update)
+        s = load_schema("policy_status")
+        self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
+        self.create_timer(1.0, self.publish_status)
+        self.actions = 0
         self.exit_code = None
 
-    def _on_set(self, params):
-        from rcl_interfaces.msg import SetParametersResult
-        for p in params:
-            if p.name == "explore":
-                self.p["explore"] = bool(p.value)
-        return SetParametersResult(successful=True)
+    def publish_status(self) -> None:
+        values = {"weights_version": self.policy.version, "actions": self.actions,
+                  "random_phase": int(self.policy.actor is None or
+                                      bool(self.policy.meta.get("random_phase", 0))),
+                  **self.drops.as_dict()}
+        self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
 
     def on_obs(self, msg) -> None:
         try:
@@ -57,6 +62,7 @@ class PolicyNode(Node):
             return
         action = self.policy.act(o["obs"], explore=self.p["explore"] and not o["eval"])
         self.pub.publish(self.s_cmd.encode({"seq": o["seq"], "action": action}, self.dims))
+        self.actions += 1
 
     def on_weights(self, msg) -> None:
         try:

@@ -15,16 +15,20 @@ Parameters (all read-only after start):
   stamp           "auto" (sim time from /clock when it is published, else receive
                   time) or "receive"
   close_grace_s   seconds an episode bag stays open after its end (late messages)
+  route_delay_s   longest a message waits for the observation that tells its episode
   flush_period_s  seconds between MCAP chunk flush + fsync of open bags (crash window)
   repeat_latched  also write the latest transient_local message (actor_weights) at the
                   start of every episode bag, so each bag replays on its own
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
+import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
@@ -76,6 +80,8 @@ class RecorderNode(Node):
                                       "else receive time) or 'receive'.")
         grace = p("close_grace_s", 0.5, D, "Seconds an episode bag stays open after its end.",
                   (0.0, 60.0))
+        delay = p("route_delay_s", 1.0, D, "Longest a message waits for the observation that "
+                                           "tells its episode.", (0.0, 60.0))
         flush = p("flush_period_s", 1.0, D, "Seconds between chunk flush+fsync of open bags.",
                   (0.05, 3600.0))
         repeat = p("repeat_latched", True, B, "Re-write the latest transient_local message "
@@ -98,10 +104,15 @@ class RecorderNode(Node):
                 _qos_profile(spec.qos), raw=True))
             specs[resolved] = spec
         self.rec = RunRecorder(self.run_dir, specs, run_id=run_id, close_grace_s=grace,
+                               route_delay_s=delay,
                                flush_period_s=flush, stamp=stamp, repeat_latched=repeat,
                                offered_qos=self._offered_qos,
-                               log=lambda m: self.get_logger().info(m))
+                               log=lambda m: self.get_logger().info(m), background=True)
         self._timer = self.create_timer(0.05, self.rec.poll)
+        # Ctrl-C must not raise KeyboardInterrupt in the middle of a bag write or close:
+        # turn SIGINT into a clean rclpy shutdown (the spin loop ends, close() runs).
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, lambda *_: rclpy.try_shutdown())
         self.get_logger().info(f"RECORDER READY {self.run_dir} topics={sorted(specs)}")
 
     def _callback_for(self, topic):

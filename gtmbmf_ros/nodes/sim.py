@@ -18,7 +18,7 @@ from ..core.config import Config, load_config
 from ..core.episodes import EVAL_SEED_OFFSET, Episode, EpisodePlan
 from ..envs import make_env
 from ..envs.factory import joint_state
-from ..wire import DropCounter, WireError, load_schema
+from ..wire import DropCounter, WireError, encode_status, load_schema
 from .params import NodeParam, declare_config, declare_node_params
 from .runtime import run_node
 
@@ -76,6 +76,9 @@ class SimNode(Node):
         self.create_subscription(s.msg_type(), s.topic, self.on_progress, s.qos_profile())
         from std_srvs.srv import Trigger
         self.create_service(Trigger, "sim/reset", self.on_reset)
+        s = load_schema("sim_status")
+        self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
+        self.create_timer(1.0, self.publish_status)
         self.seq = 0                 # observations published (train and eval)
         self.sim_steps = 0           # env steps taken (drives /clock)
         self.sent_train = 0          # training transitions published
@@ -228,6 +231,13 @@ class SimNode(Node):
              "eval": int(ep.eval), "terminated": int(terminated), "truncated": int(truncated)}))
         self.plan.done(ep, self.step_in_ep)
         self.start_episode()
+
+    def publish_status(self) -> None:
+        values = {"seq": self.seq, "sim_steps": self.sim_steps, "sent_train": self.sent_train,
+                  "ingested": self.ingested, "stale_commands": self.stale_commands,
+                  "physics_errors": self.physics_errors, "resyncs": self.resyncs,
+                  "waiting": int(self.pending), **self.drops.as_dict()}
+        self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
 
     def publish_clock(self):
         from builtin_interfaces.msg import Time

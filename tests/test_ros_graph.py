@@ -1,0 +1,60 @@
+"""The three nodes as separate processes (real rclpy, loopback-only namespace)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import graph
+from probe import Probe
+
+from gtmbmf_ros.core.checkpoint import load_checkpoint
+from gtmbmf_ros.core.config import ScheduleConfig
+from gtmbmf_ros.core.results import read_csv
+from gtmbmf_ros.core.schedule import Schedule
+
+pytestmark = pytest.mark.ros
+DIMS = {"obs_dim": 3, "act_dim": 1}
+
+
+@pytest.fixture
+def probe(ros_env):
+    p = Probe(ros_env.domain_id)
+    yield p
+    p.close()
+
+
+def test_three_node_training_run(ros_env, probe, tmp_path):
+    probe.listen("transition", DIMS)
+    probe.listen("policy_status", status=True)
+    procs = graph.start(ros_env, tmp_path)
+    assert procs["learner"].wait(240) == 0, ros_env.all_output()
+
+    sent = probe.messages("transition")
+    train = [t for t in sent if not t["eval"]]
+    assert [t["seq"] for t in sent] == list(range(len(sent))), "probe missed messages"
+    assert len(train) == graph.FAST["total_steps"]
+    assert sum(t["eval"] for t in sent) == 3 * 200          # eval blocks at 0, 2, 4 episodes
+
+    buf = load_checkpoint(tmp_path / "checkpoint.pt")["agent"]["buffer"]["data"]
+    assert buf["obs"].shape[0] == len(train)
+    for name in ("obs", "action", "next_obs"):
+        expect = torch.tensor(np.stack([t[name] for t in train]), dtype=torch.float32)
+        assert torch.equal(buf[name], expect), name
+    assert torch.equal(buf["reward"], torch.tensor([t["reward"] for t in train],
+                                                   dtype=torch.float32))
+    assert buf["truncated"].sum().item() == 4               # four 200-step episodes
+
+    sch = Schedule(ScheduleConfig(pretrain_episodes=1, horizon=2, reduce_every=1))
+    expected = []
+    for _ in range(4):
+        sch.end_episode()
+        expected.append((sch.stage, sch.horizon))
+    rows = read_csv(tmp_path / "episodes.csv")
+    assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == expected
+    assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]
+    assert len(read_csv(tmp_path / "evals.csv")) == 3
+
+    versions = [int(s["weights_version"]) for s in probe.messages("policy_status")]
+    assert versions and versions[-1] > 1 and versions == sorted(versions), versions
+    assert (tmp_path / "curve.png").exists()
