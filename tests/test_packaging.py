@@ -126,3 +126,17 @@ def test_colcon_accepts_package(tmp_path):
     assert "type: ros.ament_python" in info.stdout
     run_line = next(line for line in info.stdout.splitlines() if line.strip().startswith("run:"))
     assert set(run_line.split(":", 1)[1].split()) == EXEC_DEPENDS
+
+
+def test_ros_launch_file_names_our_executables():
+    """ros2 launch has no wheels here: check the launch file's structure, not its run."""
+    import ast
+    import re
+    root = Path(__file__).resolve().parents[1]
+    src = (root / "launch" / "train.launch.py").read_text()
+    ast.parse(src)
+    setup = (root / "setup.py").read_text()
+    for exe in ("learner", "policy", "sim", "recorder"):
+        assert f'node("{exe}"' in src
+        assert re.search(rf"\b{exe} = gtmbmf_ros\.nodes\.{exe}:main", setup), exe
+    assert 'DeclareLaunchArgument("record"' in src and 'DeclareLaunchArgument("params_file"' in src

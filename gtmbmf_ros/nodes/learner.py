@@ -2,17 +2,17 @@
 
 Every training transition becomes ``Agent.observe`` + ``Agent.update`` (the in-process
 trainer's updates per env step); the sim is held back by ``learner_progress`` so the lag stays
-bounded. Training runs in its own callback group on a multi-threaded executor, so parameter
+bounded. Callbacks only validate and enqueue; training runs in its own thread, so parameter
 services answer while it trains.
 """
 from __future__ import annotations
 
+import queue
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 
 from ..core.agent import Agent
@@ -38,6 +38,9 @@ LEARNER_PARAMS = (
               0.05, 3600.0),
     NodeParam("prefill_bags", tuple, (), "Bag folders whose training transitions pre-fill the "
               "replay buffer at start (validated against msg_schemas).", read_only=True),
+    NodeParam("inbox_size", int, 100_000, "Transitions that may wait for the training thread; "
+              "beyond that they are dropped and counted (real-time sims; lockstep sims are "
+              "held back long before).", 1, 10_000_000, read_only=True),
     NodeParam("exit_when_done", bool, True, "Stop the node after total_steps training "
               "transitions and the final evaluation (the launcher then stops the graph)."),
 )
@@ -85,14 +88,16 @@ class LearnerNode(Node):
                                               self.s_prog.qos_profile())
         self.pub_status = self.create_publisher(self.s_status.msg_type(), self.s_status.topic,
                                                 self.s_status.qos_profile())
-        train = MutuallyExclusiveCallbackGroup()
+        self.inbox: queue.Queue = queue.Queue(maxsize=self.p["inbox_size"])
+        self.stopping = threading.Event()
         self.create_subscription(self.s_tr.msg_type(), self.s_tr.topic, self.on_transition,
-                                 self.s_tr.qos_profile(), callback_group=train)
-        self.create_timer(self.p["status_period"], self.publish_status,
-                          callback_group=MutuallyExclusiveCallbackGroup())
+                                 self.s_tr.qos_profile())
+        self.create_timer(self.p["status_period"], self.publish_status)
         self.gate.mirror(self._schedule_params())
         self.publish_weights()
         self.publish_progress()
+        self.trainer = threading.Thread(target=self.train_loop, name="train", daemon=True)
+        self.trainer.start()
         self.get_logger().info(
             f"learner ready: {tc.env_id}, algo {self.cfg.schedule.algo}, "
             f"buffer {len(self.agent.buffer)}, stage {self.agent.schedule.stage}, "
@@ -143,11 +148,32 @@ class LearnerNode(Node):
 
     # -- the hot path --------------------------------------------------------------------
     def on_transition(self, msg) -> None:
+        """Executor thread: validate and hand over; the training thread does the rest."""
         try:
             t = self.s_tr.decode(msg, self.dims)
         except WireError as exc:
             self.drops.drop("transition", exc)
             return
+        try:
+            self.inbox.put_nowait(t)
+        except queue.Full:
+            self.drops.drop("transition", "backlog", "learner inbox full")
+
+    def train_loop(self) -> None:
+        """Training thread: one transition at a time, in arrival order."""
+        while not self.stopping.is_set():
+            try:
+                t = self.inbox.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            try:
+                self.ingest(t)
+            except Exception as exc:  # never die silently: report, checkpoint, stop
+                self.get_logger().error(f"training failed: {exc!r}")
+                self.exit_code = 1
+                return
+
+    def ingest(self, t: dict) -> None:
         src = self.src
         if check_sequence(src, t["seq"]) == "restart":
             self.get_logger().warning(f"transition seq went back to {t['seq']}: sim restarted")
@@ -251,7 +277,8 @@ class LearnerNode(Node):
                 "updates": a.updates, "eval_return": self.eval_return,
                 "weights_version": self.weights_version, "lost": self.src.lost,
                 "broken_episodes": self.src.broken_episodes,
-                "refused_params": self.gate.refused, **a.last_losses, **self.drops.as_dict()}
+                "refused_params": self.gate.refused, "inbox": self.inbox.qsize(),
+                **a.last_losses, **self.drops.as_dict()}
 
     def publish_status(self) -> None:
         self.publish_progress()            # doubles as a heartbeat for sims that join late
@@ -268,7 +295,9 @@ class LearnerNode(Node):
                             "weights_version": self.weights_version}})
 
     def close(self) -> None:
-        """Final checkpoint and plot, on every way out."""
+        """Stop training, then final checkpoint and plot, on every way out."""
+        self.stopping.set()
+        self.trainer.join(timeout=60)
         if self.cfg.trainer.checkpoint_every:
             self.checkpoint()
         try:
@@ -280,7 +309,7 @@ class LearnerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(LearnerNode, args, threads=3)
+    return run_node(LearnerNode, args)
 
 
 if __name__ == "__main__":
