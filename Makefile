@@ -84,8 +84,9 @@ train: $(STAMP)
 	$(PY) -m gtmbmf_ros.core.trainer --config config/pendulum.yaml
 
 bench: $(STAMP)
-	@test -f bench/run.py || { echo "make bench: ERROR: bench/run.py does not exist yet" >&2; exit 1; }
-	$(PY) bench/run.py
+	$(PY) bench/core_bench.py
+	$(PY) bench/ros_loop.py
+	$(PY) bench/record_overhead.py
 
 clean:
 	rm -rf build install log .pytest_cache *.egg-info
