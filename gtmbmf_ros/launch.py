@@ -131,11 +131,12 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     print(f"[launch] params {params_file}, run directory {out}, "
           f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}", flush=True)
-    for node in NODES:
-        graph.start(node, node_command(node, params_file, overrides), env)
-    if args.record:
+    if args.record:   # first, and the sim waits for it: bags start at the first step
         rec = {"record_dir": str(args.record_dir or out / "bags")}
         graph.start("recorder", node_command("recorder", params_file, rec), env)
+        overrides["wait_for_recorder"] = True
+    for node in NODES:
+        graph.start(node, node_command(node, params_file, overrides), env)
     code = 0
     waiter = threading.Thread(target=lambda: setattr(graph, "code", graph.wait("learner")),
                               daemon=True)

@@ -1,7 +1,7 @@
 # Wire contract: simulation clock (only when use_sim_time is on).
 topic: /clock                   # ABSOLUTE on purpose: rclpy/rclcpp TimeSource subscribes to /clock
 type: rosgraph_msgs/msg/Clock
-qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 1}
+qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 100}
 publisher: sim
 subscribers: [policy, learner, recorder]
 units: s (builtin_interfaces/Time, sim time = step * dt)

@@ -1,7 +1,7 @@
 # Wire contract: policy -> sim action command.
 topic: command
 type: std_msgs/msg/Float64MultiArray
-qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 100}
 publisher: policy
 subscribers: [sim, recorder]
 units: "env action units (pendulum: joint torque [N m])"

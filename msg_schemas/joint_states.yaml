@@ -1,7 +1,7 @@
 # Wire contract: joint state of the simulated robot (robot_state_publisher / RViz compatible).
 topic: joint_states
 type: sensor_msgs/msg/JointState
-qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 100}
 publisher: sim
 subscribers: [recorder]
 units: {position: rad, velocity: rad/s, effort: N m}

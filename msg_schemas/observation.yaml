@@ -1,7 +1,7 @@
 # Wire contract: sim -> policy observation (one message per env step).
 topic: observation              # relative: __ns:=/robot1 makes it /robot1/observation
 type: std_msgs/msg/Float64MultiArray
-qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 100}
 publisher: sim
 subscribers: [policy, recorder]
 units: mixed, see segments

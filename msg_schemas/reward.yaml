@@ -1,7 +1,7 @@
 # Wire contract: per-step reward, for plotting (PlotJuggler / rqt_plot friendly).
 topic: reward
 type: std_msgs/msg/Float64
-qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 10}
+qos: {reliability: reliable, durability: volatile, history: keep_last, depth: 100}
 publisher: sim
 subscribers: [recorder]
 units: "env reward units (pendulum: negative cost, dimensionless)"

@@ -13,7 +13,8 @@ from gtmbmf_ros.wire import (CAUSES, DropCounter, WireError, decode_status, deco
 
 DIMS = {"obs_dim": 3, "act_dim": 1}
 ALL = ["actor_weights", "clock", "command", "episode", "joint_states", "learner_progress",
-       "learner_status", "observation", "reward", "sim_reset", "transition"]
+       "learner_status", "observation", "policy_status", "reward", "sim_reset", "sim_status",
+       "transition"]
 
 
 def need_msgs():

@@ -23,8 +23,9 @@ from .episodes import EVAL_SEED_OFFSET
 from .results import CsvLog, plot_learning_curve
 from .seeding import seed_everything
 
-EPISODE_FIELDS = ["episode", "env_steps", "return", "length", "stage", "horizon", "wall_s"]
-EVAL_FIELDS = ["episode", "env_steps", "eval_return", "eval_std", "stage", "horizon"]
+EPISODE_FIELDS = ["episode", "env_steps", "return", "length", "stage", "horizon", "wall_s",
+                  "source"]
+EVAL_FIELDS = ["episode", "env_steps", "eval_return", "eval_std", "stage", "horizon", "source"]
 
 
 def env_spaces(env) -> tuple[int, int, np.ndarray, np.ndarray]:

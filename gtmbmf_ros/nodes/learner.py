@@ -1,16 +1,20 @@
 """``learner`` node: transitions in, GT-Mb-Mf updates, actor weights and status out.
 
 Every training transition becomes ``Agent.observe`` + ``Agent.update`` (the in-process
-trainer's updates per env step); the sim is held back by ``learner_progress`` so the lag stays
-bounded. Callbacks only validate and enqueue; training runs in its own thread, so parameter
-services answer while it trains.
+trainer's updates per env step); each sim is held back by its ``learner_progress`` so the lag
+stays bounded. Callbacks only validate and enqueue; training runs in its own thread, so
+parameter services answer while it trains. With ``sources: [/env0, /env1, ...]`` one learner
+serves several sim+policy pairs: per-source episode bookkeeping, one replay buffer, one
+schedule that counts finished training episodes from all sources, weights to every policy.
 """
 from __future__ import annotations
 
 import queue
 import threading
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rclpy.node import Node
@@ -32,18 +36,36 @@ from .params import (NodeParam, ParamGate, config_checks, declare_config, declar
 from .runtime import run_node
 
 LEARNER_PARAMS = (
-    NodeParam("weights_every", int, 10, "Publish the actor every this many updates (and at every "
-              "stage change).", 1, 1_000_000),
-    NodeParam("status_period", float, 1.0, "Seconds between learner_status messages.",
-              0.05, 3600.0),
+    NodeParam("sources", tuple, ("",), "Namespaces of the sim+policy pairs to learn from, "
+              "e.g. [/env0, /env1]; '' is this node's own namespace (relative topics).",
+              read_only=True),
+    NodeParam("weights_every", int, 10, "Publish the actor every this many updates (and at "
+              "every stage change).", 1, 1_000_000),
+    NodeParam("status_period", float, 1.0, "Seconds between learner_status messages (also the "
+              "learner_progress heartbeat).", 0.05, 3600.0),
     NodeParam("prefill_bags", tuple, (), "Bag folders whose training transitions pre-fill the "
               "replay buffer at start (validated against msg_schemas).", read_only=True),
     NodeParam("inbox_size", int, 100_000, "Transitions that may wait for the training thread; "
               "beyond that they are dropped and counted (real-time sims; lockstep sims are "
               "held back long before).", 1, 10_000_000, read_only=True),
-    NodeParam("exit_when_done", bool, True, "Stop the node after total_steps training "
-              "transitions and the final evaluation (the launcher then stops the graph)."),
+    NodeParam("exit_when_done", bool, True, "Stop the node when every source has done "
+              "total_steps training steps and its final evaluation."),
 )
+
+
+def topic(ns: str, name: str) -> str:
+    return f"{ns.rstrip('/')}/{name}" if ns else name
+
+
+@dataclass
+class Source:
+    """One sim+policy pair: its stream state, its episode plan, its outgoing topics."""
+
+    ns: str
+    plan: EpisodePlan
+    pub_progress: Any
+    pub_weights: Any
+    state: SourceState = field(default_factory=SourceState)
 
 
 class LearnerNode(Node):
@@ -67,31 +89,28 @@ class LearnerNode(Node):
         self.out = Path(tc.out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         self.ckpt_path = self.out / "checkpoint.pt"
-        self.plan = EpisodePlan(tc)
-        self.src = SourceState()
         self.weights_version = 0
         self.eval_return = float("nan")
-        self.exit_code = None
+        self.exit_code: int | None = None
         self.t0 = time.perf_counter()
         self.drops = DropCounter(lambda m: self.get_logger().warning(m))
+        self.s_tr, self.s_prog, self.s_w, self.s_status = (
+            load_schema(n) for n in ("transition", "learner_progress", "actor_weights",
+                                     "learner_status"))
+        self.sources = [self._make_source(ns) for ns in self.p["sources"]]
         keep = self._restore()
         self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS, keep)
         self.evals = CsvLog(self.out / "evals.csv", EVAL_FIELDS, keep)
         self.gate = ParamGate(self, {**config_checks(names), "stage": lambda v: None},
                               self._validate, self._apply)
-        self.s_tr, self.s_prog, self.s_w, self.s_status = (
-            load_schema(n) for n in ("transition", "learner_progress", "actor_weights",
-                                     "learner_status"))
-        self.pub_w = self.create_publisher(self.s_w.msg_type(), self.s_w.topic,
-                                           self.s_w.qos_profile())
-        self.pub_prog = self.create_publisher(self.s_prog.msg_type(), self.s_prog.topic,
-                                              self.s_prog.qos_profile())
         self.pub_status = self.create_publisher(self.s_status.msg_type(), self.s_status.topic,
                                                 self.s_status.qos_profile())
         self.inbox: queue.Queue = queue.Queue(maxsize=self.p["inbox_size"])
         self.stopping = threading.Event()
-        self.create_subscription(self.s_tr.msg_type(), self.s_tr.topic, self.on_transition,
-                                 self.s_tr.qos_profile())
+        for i, src in enumerate(self.sources):
+            self.create_subscription(self.s_tr.msg_type(), topic(src.ns, self.s_tr.topic),
+                                     lambda msg, i=i: self.on_transition(i, msg),
+                                     self.s_tr.qos_profile())
         self.create_timer(self.p["status_period"], self.publish_status)
         self.gate.mirror(self._schedule_params())
         self.publish_weights()
@@ -99,28 +118,40 @@ class LearnerNode(Node):
         self.trainer = threading.Thread(target=self.train_loop, name="train", daemon=True)
         self.trainer.start()
         self.get_logger().info(
-            f"learner ready: {tc.env_id}, algo {self.cfg.schedule.algo}, "
-            f"buffer {len(self.agent.buffer)}, stage {self.agent.schedule.stage}, "
-            f"H {self.agent.schedule.horizon}")
+            f"learner ready: {tc.env_id}, algo {self.cfg.schedule.algo}, sources "
+            f"{[s.ns or '.' for s in self.sources]}, buffer {len(self.agent.buffer)}, "
+            f"stage {self.agent.schedule.stage}, H {self.agent.schedule.horizon}")
+
+    def _make_source(self, ns: str) -> Source:
+        return Source(ns, EpisodePlan(self.cfg.trainer),
+                      self.create_publisher(self.s_prog.msg_type(),
+                                            topic(ns, self.s_prog.topic),
+                                            self.s_prog.qos_profile()),
+                      self.create_publisher(self.s_w.msg_type(), topic(ns, self.s_w.topic),
+                                            self.s_w.qos_profile()))
 
     # -- start-up ------------------------------------------------------------------------
     def _restore(self) -> int | None:
-        tc = self.cfg.trainer
-        if tc.resume and self.ckpt_path.exists():
+        """Resume from the checkpoint (resume: true), else pre-fill from bags if asked."""
+        if self.cfg.trainer.resume and self.ckpt_path.exists():
             payload = load_checkpoint(self.ckpt_path)
             self.agent.load_state_dict(payload["agent"])
             lp = payload["learner"]
-            self.plan.train_episodes = int(lp["train_episodes"])
-            self.plan.train_steps = int(lp["train_steps"])
-            self.src.ingested = int(lp["ingested"])
             self.weights_version = int(lp["weights_version"])
-            self.plan.skip_pending_eval()     # the sim decides; we resume mid-run
+            for src in self.sources:
+                saved = lp["sources"].get(src.ns or ".", {})
+                src.plan.train_episodes = int(saved.get("train_episodes", 0))
+                src.plan.train_steps = int(saved.get("train_steps", 0))
+                src.state.ingested = int(saved.get("ingested", 0))
+                src.plan.skip_pending_eval()     # the sims decide; we resume mid-run
             self.get_logger().info(f"resumed from {self.ckpt_path}: episode "
-                                   f"{self.plan.train_episodes}, buffer {len(self.agent.buffer)}")
-            return self.plan.train_episodes
+                                   f"{self.agent.schedule.episode}, buffer "
+                                   f"{len(self.agent.buffer)}")
+            return self.agent.schedule.episode
         if self.p["prefill_bags"]:
             from ..bags.replay import prefill_buffer
-            counts = prefill_buffer(self.agent.buffer, list(self.p["prefill_bags"]))
+            counts = prefill_buffer(self.agent.buffer, list(self.p["prefill_bags"]),
+                                    log=self.get_logger().info)
             self.get_logger().info(f"pre-filled from bags: {counts}")
         return None
 
@@ -147,7 +178,7 @@ class LearnerNode(Node):
             self.gate.mirror(self._schedule_params())
 
     # -- the hot path --------------------------------------------------------------------
-    def on_transition(self, msg) -> None:
+    def on_transition(self, source: int, msg) -> None:
         """Executor thread: validate and hand over; the training thread does the rest."""
         try:
             t = self.s_tr.decode(msg, self.dims)
@@ -155,7 +186,7 @@ class LearnerNode(Node):
             self.drops.drop("transition", exc)
             return
         try:
-            self.inbox.put_nowait(t)
+            self.inbox.put_nowait((source, t))
         except queue.Full:
             self.drops.drop("transition", "backlog", "learner inbox full")
 
@@ -163,30 +194,31 @@ class LearnerNode(Node):
         """Training thread: one transition at a time, in arrival order."""
         while not self.stopping.is_set():
             try:
-                t = self.inbox.get(timeout=0.1)
+                source, t = self.inbox.get(timeout=0.1)
             except queue.Empty:
                 continue
             try:
-                self.ingest(t)
-            except Exception as exc:  # never die silently: report, checkpoint, stop
+                self.ingest(self.sources[source], t)
+            except Exception as exc:  # never die silently: report and stop (close() saves)
                 self.get_logger().error(f"training failed: {exc!r}")
                 self.exit_code = 1
                 return
 
-    def ingest(self, t: dict) -> None:
-        src = self.src
-        if check_sequence(src, t["seq"]) == "restart":
-            self.get_logger().warning(f"transition seq went back to {t['seq']}: sim restarted")
-        if src.open_episode is not None and (t["episode"], bool(t["eval"])) != \
-                (src.open_episode, src.open_eval):
-            self._close_broken_episode()
-        src.open_episode, src.open_eval = t["episode"], bool(t["eval"])
-        src.ep_return += t["reward"]
-        src.ep_length += 1
+    def ingest(self, src: Source, t: dict) -> None:
+        st = src.state
+        if check_sequence(st, t["seq"]) == "restart":
+            self.get_logger().warning(f"{src.ns or '.'}: seq went back to {t['seq']}: "
+                                      "sim restarted")
+        if st.open_episode is not None and \
+                (t["episode"], bool(t["eval"])) != (st.open_episode, st.open_eval):
+            self._close_broken_episode(src)
+        st.open_episode, st.open_eval = t["episode"], bool(t["eval"])
+        st.ep_return += t["reward"]
+        st.ep_length += 1
         done = bool(t["terminated"] or t["truncated"])
         if t["eval"]:
             if done:
-                self._end_eval_episode()
+                self._end_eval_episode(src)
             return
         with self.lock:
             a = self.agent
@@ -194,66 +226,70 @@ class LearnerNode(Node):
             a.observe(t["obs"], t["action"], t["reward"], t["next_obs"],
                       bool(t["terminated"]), bool(t["truncated"]))
             a.update()
-            src.ingested += 1
+            st.ingested += 1
             if done:
-                self._end_train_episode()
+                self._end_train_episode(src)
             changed = before[:2] != (a.random_phase(), a.schedule.stage)
             due = a.updates != before[2] and a.updates % self.p["weights_every"] == 0
         if changed or due:
             self.publish_weights()
-        self.publish_progress()
+        self.publish_progress(src)
 
-    def _close_broken_episode(self) -> None:
-        """The stream moved to another episode without ending this one (sim restart/reset)."""
-        src = self.src
-        src.broken_episodes += 1
-        self.get_logger().warning(f"episode {src.open_episode} ended without a final "
-                                  f"transition: kept its {src.ep_length} steps, closed it")
-        if src.open_eval:
-            src.ep_return, src.ep_length, src.open_episode = 0.0, 0, None
+    def _close_broken_episode(self, src: Source) -> None:
+        """The stream moved to another episode without ending this one (sim restart/reset):
+        its transitions stay in the buffer, the episode is closed as if truncated."""
+        st = src.state
+        st.broken_episodes += 1
+        self.get_logger().warning(f"{src.ns or '.'}: episode {st.open_episode} ended without "
+                                  f"a final transition: kept its {st.ep_length} steps")
+        if st.open_eval:
+            st.ep_return, st.ep_length, st.open_episode = 0.0, 0, None
             return
         with self.lock:
-            self._end_train_episode()
+            self._end_train_episode(src)
 
-    def _end_train_episode(self) -> None:
-        src, sch = self.src, self.agent.schedule
+    def _end_train_episode(self, src: Source) -> None:
+        st, sch = src.state, self.agent.schedule
         self.agent.end_episode()
-        self.plan.done(Episode(False, self.plan.train_episodes, 0), src.ep_length)
-        self.episodes.write({"episode": self.plan.train_episodes - 1,
-                             "env_steps": src.ingested, "return": src.ep_return,
-                             "length": src.ep_length, "stage": sch.stage,
-                             "horizon": sch.horizon,
-                             "wall_s": round(time.perf_counter() - self.t0, 3)})
-        self.get_logger().info(f"episode {self.plan.train_episodes} return {src.ep_return:8.1f} "
-                               f"stage {sch.stage} H {sch.horizon} steps {src.ingested}")
-        src.ep_return, src.ep_length, src.open_episode = 0.0, 0, None
+        src.plan.done(Episode(False, src.plan.train_episodes, 0), st.ep_length)
+        self.episodes.write({"episode": sch.episode - 1, "env_steps": self.agent.env_steps,
+                             "return": st.ep_return, "length": st.ep_length,
+                             "stage": sch.stage, "horizon": sch.horizon,
+                             "wall_s": round(time.perf_counter() - self.t0, 3),
+                             "source": src.ns})
+        self.get_logger().info(f"episode {sch.episode} return {st.ep_return:8.1f} stage "
+                               f"{sch.stage} H {sch.horizon} steps {self.agent.env_steps}"
+                               + (f" ({src.ns})" if len(self.sources) > 1 else ""))
+        st.ep_return, st.ep_length, st.open_episode = 0.0, 0, None
         every = self.cfg.trainer.checkpoint_every
-        if every and self.plan.train_episodes % every == 0:
+        if every and sch.episode % every == 0:
             self.checkpoint()
         self.gate.mirror(self._schedule_params())
         self._maybe_finish()
 
-    def _end_eval_episode(self) -> None:
-        src = self.src
-        src.eval_returns.append(src.ep_return)
-        src.ep_return, src.ep_length, src.open_episode = 0.0, 0, None
-        if len(src.eval_returns) < self.cfg.trainer.eval_episodes:
+    def _end_eval_episode(self, src: Source) -> None:
+        st = src.state
+        st.eval_returns.append(st.ep_return)
+        st.ep_return, st.ep_length, st.open_episode = 0.0, 0, None
+        n = self.cfg.trainer.eval_episodes
+        if len(st.eval_returns) < n:
             return
-        self.eval_return = float(np.mean(src.eval_returns))
+        self.eval_return = float(np.mean(st.eval_returns))
         sch = self.agent.schedule
-        self.evals.write({"episode": self.plan.train_episodes, "env_steps": src.ingested,
+        self.evals.write({"episode": sch.episode, "env_steps": self.agent.env_steps,
                           "eval_return": self.eval_return,
-                          "eval_std": float(np.std(src.eval_returns)),
-                          "stage": sch.stage, "horizon": sch.horizon})
-        self.get_logger().info(f"eval after {src.ingested} steps: {self.eval_return:8.1f}")
-        src.eval_returns = []
-        for _ in range(self.cfg.trainer.eval_episodes):
-            self.plan.done(Episode(True, self.plan.eval_blocks, 0), 0)
+                          "eval_std": float(np.std(st.eval_returns)),
+                          "stage": sch.stage, "horizon": sch.horizon, "source": src.ns})
+        self.get_logger().info(f"eval after {self.agent.env_steps} steps: "
+                               f"{self.eval_return:8.1f}")
+        st.eval_returns = []
+        for _ in range(n):
+            src.plan.done(Episode(True, src.plan.eval_blocks, 0), 0)
         self._maybe_finish()
 
     def _maybe_finish(self) -> None:
-        if self.p["exit_when_done"] and self.plan.next() is None:
-            self.get_logger().info(f"run complete: {self.src.ingested} training steps")
+        if self.p["exit_when_done"] and all(s.plan.next() is None for s in self.sources):
+            self.get_logger().info(f"run complete: {self.agent.env_steps} training steps")
             self.exit_code = 0
 
     # -- outputs -------------------------------------------------------------------------
@@ -262,23 +298,30 @@ class LearnerNode(Node):
             state = {k: v.numpy() for k, v in self.agent.actor_state().items()}
             meta = actor_meta(self.agent)
         self.weights_version += 1
-        self.pub_w.publish(self.s_w.encode({"version": self.weights_version, "meta": meta,
-                                            "state": state}))
+        msg = self.s_w.encode({"version": self.weights_version, "meta": meta, "state": state})
+        for src in self.sources:
+            src.pub_weights.publish(msg)
 
-    def publish_progress(self) -> None:
-        self.pub_prog.publish(self.s_prog.encode({"ingested": self.src.ingested,
-                                                  "episode": self.agent.schedule.episode}))
+    def publish_progress(self, only: Source | None = None) -> None:
+        for src in [only] if only else self.sources:
+            src.pub_progress.publish(self.s_prog.encode(
+                {"ingested": src.state.ingested, "episode": self.agent.schedule.episode}))
 
     def status_values(self) -> dict:
         a, sch = self.agent, self.agent.schedule
-        return {"stage": sch.stage, "stage_name": STAGE_NAMES[sch.stage],
-                "horizon": sch.horizon, "e_rd": self.cfg.schedule.reduce_every,
-                "episode": sch.episode, "buffer_size": len(a.buffer), "env_steps": a.env_steps,
-                "updates": a.updates, "eval_return": self.eval_return,
-                "weights_version": self.weights_version, "lost": self.src.lost,
-                "broken_episodes": self.src.broken_episodes,
-                "refused_params": self.gate.refused, "inbox": self.inbox.qsize(),
-                **a.last_losses, **self.drops.as_dict()}
+        values = {"stage": sch.stage, "stage_name": STAGE_NAMES[sch.stage],
+                  "horizon": sch.horizon, "e_rd": self.cfg.schedule.reduce_every,
+                  "episode": sch.episode, "buffer_size": len(a.buffer),
+                  "env_steps": a.env_steps, "updates": a.updates,
+                  "eval_return": self.eval_return, "weights_version": self.weights_version,
+                  "lost": sum(s.state.lost for s in self.sources),
+                  "broken_episodes": sum(s.state.broken_episodes for s in self.sources),
+                  "refused_params": self.gate.refused, "inbox": self.inbox.qsize(),
+                  **a.last_losses, **self.drops.as_dict()}
+        if len(self.sources) > 1:
+            for s in self.sources:
+                values[f"ingested{s.ns}"] = s.state.ingested
+        return values
 
     def publish_status(self) -> None:
         self.publish_progress()            # doubles as a heartbeat for sims that join late
@@ -289,10 +332,11 @@ class LearnerNode(Node):
         with self.lock:
             save_checkpoint(self.ckpt_path, {
                 "agent": self.agent.state_dict(), "config": to_dict(self.cfg),
-                "learner": {"train_episodes": self.plan.train_episodes,
-                            "train_steps": self.plan.train_steps,
-                            "ingested": self.src.ingested,
-                            "weights_version": self.weights_version}})
+                "learner": {"weights_version": self.weights_version,
+                            "sources": {s.ns or ".": {"train_episodes": s.plan.train_episodes,
+                                                      "train_steps": s.plan.train_steps,
+                                                      "ingested": s.state.ingested}
+                                        for s in self.sources}}})
 
     def close(self) -> None:
         """Stop training, then final checkpoint and plot, on every way out."""

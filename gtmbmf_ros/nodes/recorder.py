@@ -18,17 +18,15 @@ Parameters (all read-only after start):
   route_delay_s   longest a message waits for the observation that tells its episode
   flush_period_s  seconds between MCAP chunk flush + fsync of open bags (crash window)
   repeat_latched  also write the latest transient_local message (actor_weights) at the
-                  start of every episode bag, so each bag replays on its own
+                  start of every episode bag, so each bag replays on its own (default
+                  false: the pendulum actor is ~0.5 MB, 3-4x the rest of a 200-step bag)
 """
 from __future__ import annotations
 
-import signal
 import sys
-import threading
 import time
 from pathlib import Path
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
@@ -84,8 +82,8 @@ class RecorderNode(Node):
                                            "tells its episode.", (0.0, 60.0))
         flush = p("flush_period_s", 1.0, D, "Seconds between chunk flush+fsync of open bags.",
                   (0.05, 3600.0))
-        repeat = p("repeat_latched", True, B, "Re-write the latest transient_local message "
-                                              "(actor_weights) at the start of each bag.")
+        repeat = p("repeat_latched", False, B, "Re-write the latest transient_local message "
+                                               "(actor_weights) at the start of each bag.")
         if split != "episode":
             raise ValueError(f"split={split!r}: only 'episode' is supported")
         if stamp not in ("auto", "receive"):
@@ -109,10 +107,7 @@ class RecorderNode(Node):
                                offered_qos=self._offered_qos,
                                log=lambda m: self.get_logger().info(m), background=True)
         self._timer = self.create_timer(0.05, self.rec.poll)
-        # Ctrl-C must not raise KeyboardInterrupt in the middle of a bag write or close:
-        # turn SIGINT into a clean rclpy shutdown (the spin loop ends, close() runs).
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGINT, lambda *_: rclpy.try_shutdown())
+        # Ctrl-C never interrupts a bag write: run_node turns signals into a clean stop.
         self.get_logger().info(f"RECORDER READY {self.run_dir} topics={sorted(specs)}")
 
     def _callback_for(self, topic):

@@ -3,32 +3,38 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 from typing import Callable
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
-def run_node(make: Callable[[], Node], args: list[str] | None = None, threads: int = 1) -> int:
+def run_node(make: Callable[[], Node], args: list[str] | None = None) -> int:
     """Create the node and spin until SIGINT/SIGTERM or until it sets ``exit_code``.
 
-    A node ends its own run (the learner at ``total_steps``) by setting ``exit_code``; its
-    ``close()`` (final checkpoint, files) runs on every way out.
+    Signals only set a flag: a KeyboardInterrupt must never land in the middle of a callback
+    (a checkpoint or bag write). The loop then ends and the node's ``close()`` (final
+    checkpoint, files) runs on every way out. A node ends its own run (the learner at
+    ``total_steps``) by setting ``exit_code``.
     """
-    rclpy.init(args=sys.argv if args is None else args)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    rclpy.init(args=sys.argv if args is None else args,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node = None
     code = 0
     try:
         node = make()
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 \
-            else SingleThreadedExecutor()
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and getattr(node, "exit_code", None) is None:
+        while rclpy.ok() and not stop.is_set() and getattr(node, "exit_code", None) is None:
             executor.spin_once(timeout_sec=0.1)
         code = getattr(node, "exit_code", None) or 0
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:

@@ -35,6 +35,9 @@ SIM_PARAMS = (
               "is at most this many training transitions behind.", 0, 1_000_000),
     NodeParam("wait_for_learner", bool, True, "Lockstep: apply max_lag (off: run the loop "
               "without a learner, e.g. to record a fixed policy)."),
+    NodeParam("wait_for_recorder", bool, False, "Do not start until a node named 'recorder' "
+              "subscribes to every topic this sim publishes (record:=true sets it), so the "
+              "bags hold the run from its first step.", read_only=True),
     NodeParam("resync_after", float, 5.0, "Lockstep: if the learner's progress has not moved "
               "for this many seconds while the sim waits, accept the loss (counted) and go on, "
               "so a restarted learner never deadlocks the loop.", 0.1, 3600.0),
@@ -87,6 +90,7 @@ class SimNode(Node):
         self.physics_errors = 0
         self.pending = False
         self.learner_seen = False
+        self._recorder_seen = False
         self.last_progress = time.monotonic()
         self.resyncs = 0
         self.last_offer = 0.0
@@ -116,6 +120,8 @@ class SimNode(Node):
 
     def lagging(self) -> bool:
         """Lockstep back-pressure: no learner yet, or it is more than max_lag behind."""
+        if not self.recorder_ready():
+            return True
         if not (self.p["lockstep"] and self.p["wait_for_learner"]):
             return False
         return not self.learner_seen or (not self.episode.eval and
@@ -135,9 +141,22 @@ class SimNode(Node):
             {"seq": self.seq, "episode": self.episode.index, "step": self.step_in_ep,
              "obs": self.obs, "eval": int(self.episode.eval)}, self.dims))
 
+    def recorder_ready(self) -> bool:
+        if not self.p["wait_for_recorder"] or self._recorder_seen:
+            return True
+        self._recorder_seen = all(
+            any(i.node_name == "recorder" for i in self.get_subscriptions_info_by_topic(
+                pub.topic_name)) for pub in self.pub.values())
+        if self._recorder_seen:
+            self.get_logger().info("recorder subscribed: starting")
+        return self._recorder_seen
+
     def resend(self) -> None:
         now = time.monotonic()
         if self.episode is None:
+            return
+        if self.pending and not self._recorder_seen and self.recorder_ready():
+            self.offer()
             return
         if self.pending and self.learner_seen and \
                 now - self.last_progress > self.p["resync_after"]:
