@@ -1,0 +1,149 @@
+"""Issue-5 bench: GT-Mb-Mf against DDPG, Mb-Mf, pure MPC and MVE on the paper's tasks.
+
+    .venv/bin/python bench/paper_bench.py --task pendulum --seeds 3 [--budget 10000]
+        [--methods gtmbmf,ddpg,mbmf,mpc,mve] [--out runs/paper]
+    .venv/bin/python bench/paper_bench.py --task pendulum --ablation E_p   # K, terminal, E_rd
+
+A fixed budget per run, resumable (finished runs are reused, interrupted ones resume from
+their checkpoint). Writes per run the trainer's CSVs, and per task ``summary.md`` (median
+and IQR over seeds of steps-to-threshold and of the eval return at fixed budgets) and
+``curves.png`` (mean eval return with a min-max band, the imitation stage marked).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import run_training, steps_to  # noqa: E402
+
+from gtmbmf_ros.core.results import read_csv  # noqa: E402
+
+TASKS = {   # config, threshold for steps-to-threshold, budgets at which returns are read
+    "pendulum": ("config/pendulum.yaml", -200.0, (3000, 10_000, 20_000)),
+    "inverted_pendulum": ("config/inverted_pendulum.yaml", 950.0, (5000, 10_000, 20_000)),
+    "half_cheetah": ("config/half_cheetah.yaml", 3500.0, (10_000, 25_000, 50_000)),
+    "hopper": ("config/hopper.yaml", 1000.0, (25_000, 50_000, 100_000)),
+}
+METHODS = {
+    "gtmbmf": {"algo": "gtmbmf"},
+    "ddpg": {"algo": "ddpg"},
+    "mbmf": {"algo": "mbmf"},                     # imitation length matched below
+    "mpc": {"algo": "mpc", "terminal_value": False, "horizon": 15, "num_samples": 200},
+    "mve": {"algo": "mve", "mve_horizon": 2},
+}
+ABLATIONS = {
+    "E_p": [{"pretrain_episodes": v} for v in (1, 3, 10)],
+    "K": [{"num_samples": v} for v in (5, 20, 100)],
+    "terminal": [{"terminal_value": v} for v in (True, False)],
+    "E_rd": [{"reduce_every": v} for v in (1, 2, 5)],
+}
+
+
+def matched_mbmf(config: str) -> dict:
+    """Mb-Mf imitates for as many episodes as GT-Mb-Mf does (H * E_rd), as in the paper."""
+    from gtmbmf_ros.core.config import load_config
+    cfg = load_config(config)
+    return {"imitation_episodes": cfg.schedule.horizon * cfg.schedule.reduce_every}
+
+
+def eval_at(evals: list[dict], budget: int) -> float:
+    """Last eval return at or before ``budget`` env steps."""
+    vals = [float(r["eval_return"]) for r in evals if int(r["env_steps"]) <= budget]
+    return vals[-1] if vals else float("nan")
+
+
+def q(xs: list[float]) -> str:
+    a = np.array([x if x is not None else np.inf for x in xs], float)
+    if not len(a):
+        return "-"
+    med, lo, hi = np.median(a), np.percentile(a, 25), np.percentile(a, 75)
+    return f"{med:.0f} [{lo:.0f}, {hi:.0f}]"
+
+
+def plot(task: str, runs: dict[str, list[Path]], png: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for name, dirs in runs.items():
+        curves = [read_csv(d / "evals.csv") for d in dirs]
+        n = min(len(c) for c in curves)
+        if n == 0:
+            continue
+        x = np.array([int(r["env_steps"]) for r in curves[0][:n]])
+        y = np.array([[float(r["eval_return"]) for r in c[:n]] for c in curves])
+        line, = ax.plot(x, y.mean(0), label=name)
+        ax.fill_between(x, y.min(0), y.max(0), color=line.get_color(), alpha=0.15)
+        imit = [int(r["env_steps"]) for r in read_csv(dirs[0] / "episodes.csv")
+                if r["stage"] == "2"]
+        if imit and name != "mpc":
+            ax.plot([min(imit), max(imit)], [ax.get_ylim()[0]] * 2, lw=4,
+                    color=line.get_color(), alpha=0.6, solid_capstyle="butt")
+    ax.set_xlabel("env steps")
+    ax.set_ylabel("eval return (mean over seeds, band: min-max)")
+    ax.set_title(f"{task}: bars on the x axis mark each method's imitation stage")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--task", choices=TASKS, default="pendulum")
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--ablation", choices=ABLATIONS)
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--budget", type=int)
+    ap.add_argument("--eval-every", type=int, default=1)
+    ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--out", default="runs/paper")
+    args = ap.parse_args()
+    config, threshold, budgets = TASKS[args.task]
+    budget = args.budget or budgets[-1]
+    budgets = tuple(b for b in budgets if b <= budget)
+    if args.ablation:
+        variants = {f"gtmbmf {k}={v}": {"algo": "gtmbmf", k: v}
+                    for over in ABLATIONS[args.ablation] for k, v in over.items()}
+    else:
+        variants = {m: dict(METHODS[m]) for m in args.methods.split(",")}
+        if "mbmf" in variants:
+            variants["mbmf"].update(matched_mbmf(config))
+    root = Path(args.out) / args.task
+    runs: dict[str, list[Path]] = {}
+    rows = []
+    for name, over in variants.items():
+        found, at = [], {b: [] for b in budgets}
+        for seed in range(args.seeds):
+            out = root / (name.replace(" ", "_").replace("=", "") + f"_s{seed}")
+            evals = run_training(config, {**over, "seed": seed, "total_steps": budget,
+                                          "eval_every": args.eval_every,
+                                          "eval_episodes": args.eval_episodes,
+                                          "checkpoint_every": 5}, out)
+            runs.setdefault(name, []).append(out)
+            found.append(steps_to(evals, threshold))
+            for b in budgets:
+                at[b].append(eval_at(evals, b))
+            print(f"{args.task} {name} seed {seed}: steps to {threshold:g}: {found[-1]}, "
+                  + ", ".join(f"@{b}: {at[b][-1]:.0f}" for b in budgets), flush=True)
+        rows.append(f"| {name} | {q(found)} | " + " | ".join(q(at[b]) for b in budgets) + " |")
+    header = (f"| method | steps to eval >= {threshold:g} (median [IQR]; inf = not reached) | "
+              + " | ".join(f"eval return @ {b}" for b in budgets) + " |")
+    table = "\n".join([header, "|" + "---|" * (2 + len(budgets)), *rows])
+    tag = args.ablation or "methods"
+    (root / f"summary_{tag}.md").write_text(
+        f"{args.task}, {args.seeds} seeds, budget {budget}, eval every {args.eval_every} "
+        f"episodes x {args.eval_episodes} deterministic episodes\n\n{table}\n")
+    plot(args.task, runs, root / f"curves_{tag}.png")
+    print(table)
+    print(f"wrote {root}/summary_{tag}.md and curves_{tag}.png")
+
+
+if __name__ == "__main__":
+    main()
