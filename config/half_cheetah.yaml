@@ -46,6 +46,10 @@
     terminal_value: true
     # Beyond the paper: one of the K sequences is the target actor's own rollout, so a label is never worse than mu' under the model.
     include_policy: false
+    # uniform: the paper's random shooting in the action box; policy (beyond the paper): K Gaussian perturbations of the online actor's model rollout, the unperturbed one included; mixed: half of K such perturbations, half uniform.
+    plan_sampling: uniform
+    # plan_sampling=policy/mixed: perturbation std as a fraction of the half action range. [0, 10]
+    plan_noise: 0.3
     # Start states labelled per imitation update (0: the whole minibatch). [0, 65536]
     plan_batch: 64
     # --- schedule ---

@@ -18,7 +18,7 @@
     # Soft target update rate for Q' and mu'. [0, 1]
     tau: 0.005
     # Actor learning rate (paper: 1e-4). [1e-07, 1]
-    actor_lr: 0.0001
+    actor_lr: 0.001
     # Critic learning rate (paper: 1e-3). [1e-07, 1]
     critic_lr: 0.001
     # Dynamics/reward model learning rate (paper: 1e-3). [1e-07, 1]
@@ -32,7 +32,7 @@
     # Stage 1 starts with this many uniformly random actions. [0, 1e+07]
     random_steps: 400
     # Actor/critic gradient updates per env step (UTD). [0, 64]
-    updates_per_step: 1
+    updates_per_step: 4
     # Dynamics/reward updates per env step. [0, 64]
     model_updates_per_step: 1
     # Gaussian action noise std, as a fraction of the half action range. [0, 10]
@@ -41,22 +41,26 @@
     mve_horizon: 2
     # --- planner ---
     # K: action sequences sampled per start state (paper: 20). [1, 100000]
-    num_samples: 20
+    num_samples: 64
     # Add gamma^H Q'(s_H, mu'(s_H)) to each score (off: the paper's original Mb-Mf planner).
     terminal_value: true
     # Beyond the paper: one of the K sequences is the target actor's own rollout, so a label is never worse than mu' under the model.
     include_policy: false
+    # uniform: the paper's random shooting in the action box; policy (beyond the paper): K Gaussian perturbations of the online actor's model rollout, the unperturbed one included; mixed: half of K such perturbations, half uniform.
+    plan_sampling: mixed
+    # plan_sampling=policy/mixed: perturbation std as a fraction of the half action range. [0, 10]
+    plan_noise: 0.3
     # Start states labelled per imitation update (0: the whole minibatch). [0, 65536]
     plan_batch: 64
     # --- schedule ---
     # gtmbmf | ddpg (H = 0 throughout) | mbmf (fixed H for imitation_episodes, then a hard switch) | mpc (act with the planner) | mve (DDPG with model-based value expansion). (read-only at runtime)
     algo: gtmbmf
     # E_p: model-free pre-training episodes (stage 1). [0, 1e+06]
-    pretrain_episodes: 3
+    pretrain_episodes: 2
     # H: planning horizon; at runtime, the current horizon. In stage 2, 0 ends imitation (stage 3). [0, 50]
-    horizon: 5
+    horizon: 10
     # E_rd: stage-2 episodes between horizon reductions by 1. [1, 1e+06]
-    reduce_every: 2
+    reduce_every: 1
     # E_mb: length of the imitation stage for algo=mbmf. [1, 1e+06]
     imitation_episodes: 10
     # --- trainer ---
@@ -65,11 +69,11 @@
     # Seed for env, torch, numpy. [0, 2.14748e+09] (read-only at runtime)
     seed: 0
     # Env steps to train for. [1, 1e+10]
-    total_steps: 10000
+    total_steps: 4000
     # Evaluate every this many training episodes (0: never). [0, 1e+06]
-    eval_every: 1
+    eval_every: 2
     # Deterministic episodes per evaluation. [1, 1000]
-    eval_episodes: 10
+    eval_episodes: 5
     # Run directory: CSVs, plot, checkpoints. (read-only at runtime)
     out_dir: runs/pendulum
     # Write a checkpoint every this many episodes (0: never). [0, 1e+06]

@@ -144,3 +144,17 @@ def test_live_param_changes_apply_to_optimisers_and_next_update():
     with pytest.raises(ValueError, match="below the minimum"):
         a.set_param("batch_size", 0)
     assert a.cfg.learn.batch_size == 16
+
+
+def test_plan_sampling_config_reaches_the_planner_and_is_live():
+    cfg = small_cfg()
+    cfg.planner.plan_sampling, cfg.planner.plan_noise = "policy", 0.0
+    agent = Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), cfg, 0)
+    agent.schedule.set(stage=2, horizon=3)
+    s = torch.randn(16, 3)
+    with torch.no_grad():
+        assert torch.allclose(agent.plan(s).action, agent.actor(s))   # noise 0: mu itself
+        agent.set_param("plan_sampling", "uniform")                     # paper's planner
+        assert not torch.allclose(agent.plan(s).action, agent.actor(s))
+    with pytest.raises(ValueError):
+        agent.set_param("plan_sampling", "cem")

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from gtmbmf_ros.core.networks import Actor, Critic, WorldModel
-from gtmbmf_ros.core.planner import plan, sample_sequences, score_sequences
+from gtmbmf_ros.core.planner import plan, policy_sequence, sample_sequences, score_sequences
 
 OBS, ACT, GAMMA = 3, 2, 0.9
 
@@ -85,3 +85,55 @@ def test_predicted_termination_stops_reward_and_value():
     score = score_sequences(s, seqs, model, actor, critic, GAMMA, terminal_value=True)
     _, r0, _ = model.step(s.repeat_interleave(4, 0), seqs.reshape(12, 3, 1)[:, 0])
     assert torch.allclose(score, r0.view(3, 4), atol=1e-6)   # only the first reward counts
+
+
+# -- plan_sampling = policy / mixed (beyond the paper) ---------------------------------------
+def test_policy_sampling_zero_noise_is_the_online_actor(nets):
+    actor, actor_t, critic, model, low, high = nets
+    s = torch.randn(6, OBS)
+    g = torch.Generator().manual_seed(0)
+    out = plan(s, 3, 10, model, actor, actor_t, critic, GAMMA, low, high, generator=g,
+               keep_samples=True, sampling="policy", noise=0.0)
+    with torch.no_grad():
+        assert torch.allclose(out.action, actor(s))          # the online actor, not mu'
+        assert not torch.allclose(out.action, actor_t(s))
+    base = policy_sequence(s, 3, model, actor)
+    assert torch.allclose(out.sequences, base.expand_as(out.sequences))
+
+
+def test_policy_sampling_perturbs_around_the_actor_and_never_loses_to_it(nets):
+    actor, actor_t, critic, model, low, high = nets
+    s = torch.randn(8, OBS)
+    g = torch.Generator().manual_seed(2)
+    out = plan(s, 4, 200, model, actor, actor_t, critic, GAMMA, low, high, generator=g,
+               keep_samples=True, sampling="policy", noise=0.1)
+    base = policy_sequence(s, 4, model, actor)
+    assert torch.equal(out.sequences[:, 0], base[:, 0])      # sample 0 is unperturbed
+    assert (out.sequences >= low).all() and (out.sequences <= high).all()
+    dev = (out.sequences - base) / ((high - low) / 2)
+    assert 0.05 < dev[:, 1:].std().item() < 0.12             # std ~ noise (a little clipping)
+    base_score = score_sequences(s, base, model, actor_t, critic, GAMMA)[:, 0]
+    assert (out.best_score >= base_score - 1e-6).all()
+    assert (out.best_score > base_score + 1e-6).any()        # it improves on mu somewhere
+
+
+def test_mixed_sampling_is_half_local_half_uniform(nets):
+    actor, actor_t, critic, model, low, high = nets
+    s = torch.randn(5, OBS)
+    g = torch.Generator().manual_seed(4)
+    out = plan(s, 2, 400, model, actor, actor_t, critic, GAMMA, low, high, generator=g,
+               keep_samples=True, sampling="mixed", noise=0.05)
+    base = policy_sequence(s, 2, model, actor)
+    local, glob = out.sequences[:, :200] - base, out.sequences[:, 200:]
+    half = (high - low) / 2
+    assert (local.abs() / half).max() < 0.4                  # 8 sigma
+    u = (glob - low) / (high - low)                         # uniform in the box
+    assert abs(u.mean().item() - 0.5) < 0.02 and abs(u.var().item() - 1 / 12) < 0.01
+    assert torch.equal(out.sequences[:, 0], base[:, 0])
+
+
+def test_unknown_sampling_is_rejected(nets):
+    actor, actor_t, critic, model, low, high = nets
+    with pytest.raises(ValueError):
+        plan(torch.randn(2, OBS), 2, 4, model, actor, actor_t, critic, GAMMA, low, high,
+             sampling="cem")

@@ -85,7 +85,8 @@ class Agent:
         p = self.cfg.planner
         return plan(states, self.schedule.horizon, p.num_samples, self.model, self.actor,
                     self.actor_t, self.critic_t, self.cfg.learn.gamma, self.low, self.high,
-                    p.terminal_value, p.include_policy, self.gen)
+                    p.terminal_value, p.include_policy, self.gen,
+                    sampling=p.plan_sampling, noise=p.plan_noise)
 
     # -- learning ------------------------------------------------------------------------
     def observe(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,

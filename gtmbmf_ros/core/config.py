@@ -26,6 +26,7 @@ def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = Non
 
 
 ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
+PLAN_SAMPLING = ("uniform", "policy", "mixed")
 
 
 @dataclass
@@ -76,6 +77,13 @@ class PlannerConfig:
     include_policy: bool = knob(False, "Beyond the paper: one of the K sequences is the target "
                                 "actor's own rollout, so a label is never worse than mu' "
                                 "under the model.")
+    plan_sampling: str = knob("uniform", "uniform: the paper's random shooting in the action "
+                              "box; policy (beyond the paper): K Gaussian perturbations of "
+                              "the online actor's model rollout, the unperturbed one included; "
+                              "mixed: half of K such perturbations, half uniform.",
+                              choices=PLAN_SAMPLING)
+    plan_noise: float = knob(0.3, "plan_sampling=policy/mixed: perturbation std as a "
+                             "fraction of the half action range.", 0.0, 10.0)
     plan_batch: int = knob(0, "Start states labelled per imitation update (0: the whole "
                            "minibatch).", 0, 65536)
 

@@ -18,10 +18,16 @@ from .config import ROS_SHARED, SECTIONS, field_specs
 
 # Per-task deviations from the dataclass defaults (the defaults follow the paper).
 TASKS: dict[str, dict[str, Any]] = {
+    # Tuned for sample efficiency (issue 2; bench/core_bench.py): UTD 4 and actor_lr 1e-3 for
+    # every algo (DDPG gets the same), a longer first horizon decayed every episode, and the
+    # planner's K split between perturbations of mu and uniform sequences (plan_sampling).
     "pendulum": {"env_id": "gtmbmf/MujocoPendulum-v0", "out_dir": "runs/pendulum",
-                 "total_steps": 10_000, "random_steps": 400, "pretrain_episodes": 3,
-                 "horizon": 5, "reduce_every": 2, "num_samples": 20, "plan_batch": 64,
-                 "eval_every": 1, "eval_episodes": 10},
+                 "total_steps": 4_000, "random_steps": 400, "pretrain_episodes": 2,
+                 "actor_lr": 1e-3, "updates_per_step": 4,
+                 "horizon": 10, "reduce_every": 1, "num_samples": 64, "plan_batch": 64,
+                 "plan_sampling": "mixed", "plan_noise": 0.3,
+                 # make run stays a few minutes; the benches evaluate every episode x 10
+                 "eval_every": 2, "eval_episodes": 5},
     "inverted_pendulum": {"env_id": "InvertedPendulum-v5", "out_dir": "runs/inverted_pendulum",
                           "total_steps": 20_000, "termination_head": True,
                           "pretrain_episodes": 10, "reduce_every": 5, "plan_batch": 64},

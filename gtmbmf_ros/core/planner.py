@@ -65,18 +65,49 @@ def policy_sequence(states: torch.Tensor, horizon: int, model: WorldModel,
     return torch.stack(acts, 1).unsqueeze(1)
 
 
+def perturb_sequence(base: torch.Tensor, k: int, noise: float, low: torch.Tensor,
+                     high: torch.Tensor, generator: torch.Generator | None = None
+                     ) -> torch.Tensor:
+    """K Gaussian perturbations of a base sequence [B, 1, H, A], clipped to the action box.
+
+    ``noise`` is the std as a fraction of the half action range; sample 0 is the base itself.
+    """
+    b, _, horizon, a_dim = base.shape
+    eps = torch.randn(b, k, horizon, a_dim, generator=generator) * (noise * (high - low) / 2)
+    eps[:, 0] = 0.0
+    return torch.maximum(torch.minimum(base + eps, high), low)
+
+
 @torch.no_grad()
 def plan(states: torch.Tensor, horizon: int, num_samples: int, model: WorldModel,
          actor: Actor, actor_t: Actor, critic_t: Critic, gamma: float,
          low: torch.Tensor, high: torch.Tensor, terminal_value: bool = True,
          include_policy: bool = False, generator: torch.Generator | None = None,
-         keep_samples: bool = False) -> Plan:
-    """Best first action per start state. H = 0 returns mu(s) exactly (plain DDPG)."""
+         keep_samples: bool = False, sampling: str = "uniform",
+         noise: float = 0.3) -> Plan:
+    """Best first action per start state. H = 0 returns mu(s) exactly (plain DDPG).
+
+    ``sampling="uniform"`` is the paper's random shooting (K uniform sequences, the policy's
+    own rollout added as sample 0 when ``include_policy``); ``"policy"`` samples K Gaussian
+    perturbations (std ``noise``) of the online actor's model rollout, sample 0 unperturbed, so
+    each label is a local improvement of mu itself (centring on the lagging mu' would pull mu
+    back towards mu'); ``"mixed"``: half of K such perturbations, half uniform sequences.
+    """
     if horizon == 0:
         return Plan(actor(states), torch.full((states.shape[0],), float("nan")))
-    seqs = sample_sequences(states.shape[0], num_samples, horizon, low, high, generator)
-    if include_policy:
-        seqs[:, :1] = policy_sequence(states, horizon, model, actor_t)
+    if sampling in ("policy", "mixed"):
+        local = num_samples if sampling == "policy" else max(1, num_samples // 2)
+        seqs = perturb_sequence(policy_sequence(states, horizon, model, actor), local,
+                                noise, low, high, generator)
+        if local < num_samples:
+            seqs = torch.cat([seqs, sample_sequences(states.shape[0], num_samples - local,
+                                                     horizon, low, high, generator)], 1)
+    elif sampling == "uniform":
+        seqs = sample_sequences(states.shape[0], num_samples, horizon, low, high, generator)
+        if include_policy:
+            seqs[:, :1] = policy_sequence(states, horizon, model, actor_t)
+    else:
+        raise ValueError(f"unknown planner sampling {sampling!r}")
     scores = score_sequences(states, seqs, model, actor_t, critic_t, gamma, terminal_value)
     best_score, best = scores.max(1)
     action = seqs[torch.arange(states.shape[0]), best, 0]
