@@ -140,3 +140,80 @@ def test_ros_launch_file_names_our_executables():
         assert f'node("{exe}"' in src
         assert re.search(rf"\b{exe} = gtmbmf_ros\.nodes\.{exe}:main", setup), exe
     assert 'DeclareLaunchArgument("record"' in src and 'DeclareLaunchArgument("params_file"' in src
+
+
+def _fake_launch_modules(monkeypatch):
+    """Minimal stand-ins for the launch / launch_ros classes the launch file uses, so its
+    OpaqueFunction can be run here (no ros2 launch wheels); they record their arguments."""
+    import types
+
+    class Rec:
+        def __init__(self, *args, **kw):
+            self.args, self.kw = args, kw
+
+    class LaunchConfiguration(Rec):
+        def perform(self, context):
+            return context[self.args[0]]
+
+    mods = {
+        "launch": {"LaunchDescription": type("LaunchDescription", (Rec,), {})},
+        "launch.actions": {"DeclareLaunchArgument": type("DeclareLaunchArgument", (Rec,), {}),
+                           "OpaqueFunction": type("OpaqueFunction", (Rec,), {})},
+        "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration,
+                                 "PathJoinSubstitution": type("PathJoinSubstitution", (Rec,), {})},
+        "launch_ros": {},
+        "launch_ros.actions": {"Node": type("Node", (Rec,), {})},
+        "launch_ros.substitutions": {"FindPackageShare": type("FindPackageShare", (Rec,), {})},
+    }
+    for name, attrs in mods.items():
+        mod = types.ModuleType(name)
+        mod.__dict__.update(attrs)
+        monkeypatch.setitem(sys.modules, name, mod)
+
+
+def test_ros_launch_file_pairs(monkeypatch):
+    """pairs:=N builds N namespaced sim+policy pairs (and recorders) like gtmbmf_ros.launch."""
+    import runpy
+
+    from gtmbmf_ros import launch as plain
+
+    _fake_launch_modules(monkeypatch)
+    src = (ROOT / "launch" / "train.launch.py").read_text()
+    assert "OpaqueFunction(function=_nodes)" in src and 'DeclareLaunchArgument("pairs"' in src
+    mod = runpy.run_path(str(ROOT / "launch" / "train.launch.py"))
+    ld = mod["generate_launch_description"]()
+    entities = ld.args[0]
+    assert {e.args[0] for e in entities if type(e).__name__ == "DeclareLaunchArgument"} == \
+        {"params_file", "record", "pairs"}
+    opaque = next(e for e in entities if type(e).__name__ == "OpaqueFunction")
+    params = str(ROOT / "config" / "pendulum.yaml")
+
+    def nodes(pairs, record):
+        ctx = {"params_file": params, "record": record, "pairs": str(pairs)}
+        return [(n.kw["executable"], n.kw["namespace"], n.kw["parameters"],
+                 n.kw["remappings"]) for n in opaque.kw["function"](ctx)]
+
+    one = nodes(1, "false")
+    assert [(e, ns) for e, ns, _, _ in one] == [("learner", None), ("policy", None),
+                                                ("sim", None)]
+    assert all(p == [params] and r == [] for _, _, p, r in one)
+    three = nodes(3, "true")
+    assert [(e, ns) for e, ns, _, _ in three] == [
+        ("recorder", "/env0"), ("recorder", "/env1"), ("recorder", "/env2"), ("learner", None),
+        ("policy", "/env0"), ("sim", "/env0"), ("policy", "/env1"), ("sim", "/env1"),
+        ("policy", "/env2"), ("sim", "/env2")]
+    by = {(e, ns): (p[1], r) for e, ns, p, r in three}
+    assert by[("learner", None)][0]["sources"] == ["/env0", "/env1", "/env2"]
+    # the same seeds, node blocks and remaps as the plain launcher's plan
+    plan = dict(plain.plan_graph(Path(params), {}, 3, record=True))
+    for i, ns in enumerate(["/env0", "/env1", "/env2"]):
+        sim, sim_remap = by[("sim", ns)]
+        pol, _ = by[("policy", ns)]
+        assert sim["seed"] == i * plain.SEED_STRIDE and sim["lockstep"] is True
+        assert sim["wait_for_recorder"] is True
+        assert pol["policy_seed"] == plain.POLICY_SEED_DEFAULT + i
+        assert sim_remap == [("/clock", f"{ns}/clock")]
+        assert f"seed:={sim['seed']}" in plan[f"sim{ns}"]
+        assert f"policy_seed:={pol['policy_seed']}" in plan[f"policy{ns}"]
+        assert by[("recorder", ns)][1] == [("/clock", f"{ns}/clock"),
+                                          ("learner_status", "/learner_status")]
