@@ -87,6 +87,7 @@ bench: $(STAMP)
 	$(PY) bench/core_bench.py
 	$(PY) bench/ros_loop.py
 	$(PY) bench/record_overhead.py
+	tools/in_netns.sh $(PY) bench/scale_out.py
 
 clean:
 	rm -rf build install log .pytest_cache *.egg-info
