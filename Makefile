@@ -86,7 +86,7 @@ train: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/core_bench.py
 	$(PY) bench/ros_loop.py
-	$(PY) bench/record_overhead.py
+	tools/in_netns.sh $(PY) bench/record_overhead.py
 	tools/in_netns.sh $(PY) bench/scale_out.py
 
 clean:
