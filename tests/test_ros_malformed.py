@@ -64,7 +64,8 @@ def test_sim_and_policy_drop_malformed_input(ros_env, probe, tmp_path):
         probe.listen(key, status=True)
     probe.listen("command", {"obs_dim": 3, "act_dim": 1})
     bad_cmd = malformed("command", {"seq": 0, "action": [0.5]})
-    bad_prog = malformed("learner_progress", {"ingested": 0, "episode": 0}, None)
+    bad_prog = malformed("learner_progress", {"ingested": 0, "episode": 0, "train_episodes": 0,
+                                              "train_steps": 0, "eval_due": 0}, None)
     send(probe, "command", bad_cmd.values(), subscribers=2)   # the sim and this probe
     send(probe, "learner_progress", bad_prog.values())
     s = latest(probe, "sim_status", lambda s: len(drops(s, "command")) == 3

@@ -63,6 +63,25 @@ def test_schema_contract_details():
     assert tr.sizes(DIMS)["obs"] == 3 and tr.total_size(DIMS) == 14
 
 
+def test_learner_progress_carries_the_sources_budget():
+    need_msgs()
+    s = load_schema("learner_progress")
+    assert s.labels == ("ingested", "episode", "train_episodes", "train_steps", "eval_due")
+    v = {"ingested": 1234, "episode": 7, "train_episodes": 6, "train_steps": 1234,
+         "eval_due": 1}
+    assert s.decode(s.encode(v)) == v
+    for bad, cause in (({"eval_due": 2}, "range"), ({"train_steps": -1}, "range"),
+                       ({"train_episodes": 1.5}, "integer")):
+        with pytest.raises(WireError) as e:
+            s.encode({**v, **bad})
+        assert e.value.cause == cause
+    with pytest.raises(WireError) as e:       # the old two-segment message is refused
+        msg = s.encode(v)
+        msg.layout.dim = msg.layout.dim[:2]
+        s.decode(msg)
+    assert e.value.cause == "layout"
+
+
 def test_wire_imports_without_rclpy():
     code = ("import sys; import gtmbmf_ros.wire as w; w.load_schema('transition').sizes("
             "{'obs_dim': 3, 'act_dim': 1}); w.DropCounter().drop('x', 'size');"

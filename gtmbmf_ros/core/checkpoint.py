@@ -41,6 +41,15 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
         os.close(dir_fd)
 
 
+def _reason(exc: Exception) -> str:
+    """One line for a refused file (torch's own text is long and suggests unpickling)."""
+    text = str(exc).strip()
+    if "Weights only load failed" in text:
+        return ("torn or not a torch file, or it holds objects other than tensors and plain "
+                "containers; nothing in it was unpickled")
+    return f"{type(exc).__name__}: {text.splitlines()[0] if text else 'unreadable'}"
+
+
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
     """Load a checkpoint written by :func:`save_checkpoint`, refusing anything else."""
     path = Path(path)
@@ -49,7 +58,8 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     except FileNotFoundError:
         raise
     except Exception as exc:  # torn, corrupt, or would need arbitrary unpickling
-        raise CheckpointError(f"{path}: not a loadable gtmbmf_ros checkpoint ({exc})") from None
+        raise CheckpointError(f"{path}: not a loadable gtmbmf_ros checkpoint "
+                              f"({_reason(exc)})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a gtmbmf_ros checkpoint (format marker missing)")
     return payload

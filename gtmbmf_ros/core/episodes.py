@@ -57,6 +57,12 @@ class EpisodePlan:
             self._eval_left = self.tc.eval_episodes
         return False
 
+    def resume(self, train_episodes: int, train_steps: int, eval_due: bool) -> None:
+        """Continue a run someone else counted (a restarted sim adopting the learner's counts):
+        that many training episodes and steps done, an evaluation block pending or not."""
+        self.train_episodes, self.train_steps = int(train_episodes), int(train_steps)
+        self._eval_left = self.tc.eval_episodes if (eval_due and self.tc.eval_every) else 0
+
     def skip_pending_eval(self) -> None:
         """Forget an expected evaluation block (a learner resuming in the middle of a run)."""
         self._eval_left = 0

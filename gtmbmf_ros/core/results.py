@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 from typing import Any
 
@@ -14,16 +15,30 @@ class CsvLog:
         rows = []
         if keep_until_episode is not None and self.path.exists():
             with self.path.open() as f:
-                rows = [r for r in csv.DictReader(f) if int(r["episode"]) <= keep_until_episode]
+                rows = [r for r in csv.DictReader(f) if _episode(r) is not None
+                        and _episode(r) <= keep_until_episode]
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with self.path.open("w", newline="") as f:
-            w = csv.DictWriter(f, fields)
+        # rewritten atomically: a process killed here leaves the old file or the new one
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fields, extrasaction="ignore")
             w.writeheader()
             w.writerows(rows)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
 
     def write(self, row: dict[str, Any]) -> None:
         with self.path.open("a", newline="") as f:
             csv.DictWriter(f, self.fields, extrasaction="ignore").writerow(row)
+
+
+def _episode(row: dict) -> int | None:
+    """The row's episode number, or None for a torn last line (a process killed mid-write)."""
+    try:
+        return int(row["episode"])
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:

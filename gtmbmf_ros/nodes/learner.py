@@ -21,8 +21,8 @@ from rclpy.node import Node
 
 from ..core.agent import Agent
 from ..core.bookkeeping import SourceState, check_sequence
-from ..core.checkpoint import load_checkpoint, save_checkpoint
-from ..core.config import Config, field_specs, to_dict
+from ..core.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from ..core.config import Config, field_specs, spec_by_name, to_dict
 from ..core.episodes import Episode, EpisodePlan
 from ..core.policy import actor_meta
 from ..core.results import CsvLog, plot_learning_curve
@@ -50,6 +50,10 @@ LEARNER_PARAMS = (
               "held back long before).", 1, 10_000_000, read_only=True),
     NodeParam("exit_when_done", bool, True, "Stop the node when every source has done "
               "total_steps training steps and its final evaluation."),
+    NodeParam("max_abs_value", float, 1e6, "Transitions with any |obs|, |action|, |reward| or "
+              "|next_obs| above this are dropped (cause range): one absurd but finite row "
+              "would poison the normalisers and every later loss (float32 overflow at 3.4e38).",
+              1.0, 3.0e38),
 )
 
 
@@ -66,6 +70,7 @@ class Source:
     pub_progress: Any
     pub_weights: Any
     state: SourceState = field(default_factory=SourceState)
+    restarts: int = 0          # times this source's seq went back (the sim restarted)
 
 
 class LearnerNode(Node):
@@ -89,6 +94,7 @@ class LearnerNode(Node):
         self.out = Path(tc.out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         self.ckpt_path = self.out / "checkpoint.pt"
+        self._remove_stale_temps()
         self.weights_version = 0
         self.eval_return = float("nan")
         self.exit_code: int | None = None
@@ -99,9 +105,13 @@ class LearnerNode(Node):
                                      "learner_status"))
         self.sources = [self._make_source(ns) for ns in self.p["sources"]]
         keep = self._restore()
-        self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS, keep)
+        # episodes.csv rows are 0-based episode indices (a checkpoint after E episodes holds
+        # rows 0..E-1); an evals.csv row is the episode count at which it was taken
+        self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS,
+                               None if keep is None else keep - 1)
         self.evals = CsvLog(self.out / "evals.csv", EVAL_FIELDS, keep)
-        self.gate = ParamGate(self, {**config_checks(names), "stage": lambda v: None},
+        self.gate = ParamGate(self, {**config_checks(names), "stage": lambda v: None,
+                                     **{p.name: p.check for p in LEARNER_PARAMS}},
                               self._validate, self._apply)
         self.pub_status = self.create_publisher(self.s_status.msg_type(), self.s_status.topic,
                                                 self.s_status.qos_profile())
@@ -111,7 +121,7 @@ class LearnerNode(Node):
             self.create_subscription(self.s_tr.msg_type(), topic(src.ns, self.s_tr.topic),
                                      lambda msg, i=i: self.on_transition(i, msg),
                                      self.s_tr.qos_profile())
-        self.create_timer(self.p["status_period"], self.publish_status)
+        self.status_timer = self.create_timer(self.p["status_period"], self.publish_status)
         self.gate.mirror(self._schedule_params())
         self.publish_weights()
         self.publish_progress()
@@ -131,22 +141,32 @@ class LearnerNode(Node):
                                             self.s_w.qos_profile()))
 
     # -- start-up ------------------------------------------------------------------------
+    def _remove_stale_temps(self) -> None:
+        """A learner killed while writing leaves save_checkpoint's temp file behind; it is
+        never read (only checkpoint.pt is), and removed here so they cannot pile up."""
+        for tmp in self.out.glob(f".{self.ckpt_path.name}.*.tmp"):
+            self.get_logger().warning(f"removing {tmp} (a checkpoint write that never "
+                                      f"finished; {self.ckpt_path.name} is intact)")
+            tmp.unlink(missing_ok=True)
+
     def _restore(self) -> int | None:
         """Resume from the checkpoint (resume: true), else pre-fill from bags if asked."""
         if self.cfg.trainer.resume and self.ckpt_path.exists():
-            payload = load_checkpoint(self.ckpt_path)
-            self.agent.load_state_dict(payload["agent"])
-            lp = payload["learner"]
-            self.weights_version = int(lp["weights_version"])
-            for src in self.sources:
-                saved = lp["sources"].get(src.ns or ".", {})
-                src.plan.train_episodes = int(saved.get("train_episodes", 0))
-                src.plan.train_steps = int(saved.get("train_steps", 0))
-                src.state.ingested = int(saved.get("ingested", 0))
-                src.plan.skip_pending_eval()     # the sims decide; we resume mid-run
+            try:
+                self._load(self.ckpt_path)
+            except (CheckpointError, KeyError, TypeError, ValueError, RuntimeError,
+                    AttributeError, IndexError) as exc:
+                why = str(exc) if isinstance(exc, CheckpointError) else (
+                    f"{self.ckpt_path}: not a checkpoint of this learner "
+                    f"({type(exc).__name__}: {exc})")
+                self.get_logger().fatal(f"refusing to start: {why}")
+                raise SystemExit(f"learner: refusing to start: {why}. Move the file away or "
+                                 "set resume: false.") from None
             self.get_logger().info(f"resumed from {self.ckpt_path}: episode "
                                    f"{self.agent.schedule.episode}, buffer "
-                                   f"{len(self.agent.buffer)}")
+                                   f"{len(self.agent.buffer)}, stage "
+                                   f"{self.agent.schedule.stage}, H "
+                                   f"{self.agent.schedule.horizon}")
             return self.agent.schedule.episode
         if self.p["prefill_bags"]:
             from ..bags.replay import prefill_buffer
@@ -154,6 +174,26 @@ class LearnerNode(Node):
                                     log=self.get_logger().info)
             self.get_logger().info(f"pre-filled from bags: {counts}")
         return None
+
+    def _load(self, path: Path) -> None:
+        """Load a checkpoint (tensors and plain containers only, never code) into the agent;
+        raises on a torn, foreign or incompatible file."""
+        payload = load_checkpoint(path)
+        saved = payload["config"]
+        for section, name in (("trainer", "env_id"), ("schedule", "algo")):
+            mine = getattr(getattr(self.cfg, section), name)
+            if saved[section][name] != mine:
+                raise CheckpointError(f"{path}: written for {name} {saved[section][name]!r}, "
+                                      f"this learner runs {mine!r}")
+        lp = payload["learner"]
+        self.agent.load_state_dict(payload["agent"])
+        self.weights_version = int(lp["weights_version"])
+        for src in self.sources:
+            saved = lp["sources"].get(src.ns or ".", {})
+            src.plan.train_episodes = int(saved.get("train_episodes", 0))
+            src.plan.train_steps = int(saved.get("train_steps", 0))
+            src.state.ingested = int(saved.get("ingested", 0))
+            src.plan.skip_pending_eval()     # the sims decide; we resume mid-run
 
     # -- parameters ----------------------------------------------------------------------
     def _schedule_params(self) -> dict:
@@ -167,6 +207,12 @@ class LearnerNode(Node):
         return None
 
     def _apply(self, changes: dict) -> None:
+        for name in [n for n in changes if n in self.p]:     # node-only (not read-only) ones
+            self.p[name] = changes.pop(name)
+            if name == "status_period":
+                self.status_timer.timer_period_ns = int(self.p[name] * 1e9)
+        known = spec_by_name()
+        changes = {k: v for k, v in changes.items() if k in known or k == "stage"}
         with self.lock:
             sched = {k: int(changes.pop(k)) for k in ("stage", "horizon") if k in changes}
             if sched:
@@ -184,6 +230,11 @@ class LearnerNode(Node):
             t = self.s_tr.decode(msg, self.dims)
         except WireError as exc:
             self.drops.drop("transition", exc)
+            return
+        big = self.p["max_abs_value"]
+        if abs(t["reward"]) > big or any(np.abs(t[k]).max() > big
+                                         for k in ("obs", "action", "next_obs")):
+            self.drops.drop("transition", "range", f"a value beyond +-{big:g} (max_abs_value)")
             return
         try:
             self.inbox.put_nowait((source, t))
@@ -207,9 +258,16 @@ class LearnerNode(Node):
     def ingest(self, src: Source, t: dict) -> None:
         st = src.state
         if check_sequence(st, t["seq"]) == "restart":
+            src.restarts += 1
             self.get_logger().warning(f"{src.ns or '.'}: seq went back to {t['seq']}: "
                                       "sim restarted")
-        if st.open_episode is not None and \
+            if st.open_episode is not None:      # even if the new sim reuses its index
+                self._close_broken_episode(src)
+            if st.eval_returns:                  # the new sim runs its evaluation block anew
+                self.get_logger().warning(f"{src.ns or '.'}: discarding a partial evaluation "
+                                          f"block ({len(st.eval_returns)} episodes)")
+                st.eval_returns = []
+        elif st.open_episode is not None and \
                 (t["episode"], bool(t["eval"])) != (st.open_episode, st.open_eval):
             self._close_broken_episode(src)
         st.open_episode, st.open_eval = t["episode"], bool(t["eval"])
@@ -302,10 +360,30 @@ class LearnerNode(Node):
         for src in self.sources:
             src.pub_weights.publish(msg)
 
+    def progress_values(self, src: Source) -> dict:
+        """learner_progress for one source. The budget is counted as if the open training
+        episode had just ended, which is what happens when its sim restarts; a restarted sim
+        resumes its EpisodePlan from these counts."""
+        with self.lock:
+            st, plan = src.state, src.plan
+            episodes, steps = plan.train_episodes, plan.train_steps
+            if st.open_episode is not None and not st.open_eval:
+                episodes, steps = episodes + 1, steps + st.ep_length
+                every = self.cfg.trainer.eval_every
+                eval_due = bool(every) and episodes % every == 0
+            else:
+                nxt = plan.next()
+                eval_due = nxt is not None and nxt.eval
+            return {"ingested": st.ingested, "episode": self.agent.schedule.episode,
+                    "train_episodes": episodes, "train_steps": steps,
+                    "eval_due": int(eval_due)}
+
     def publish_progress(self, only: Source | None = None) -> None:
-        for src in [only] if only else self.sources:
-            src.pub_progress.publish(self.s_prog.encode(
-                {"ingested": src.state.ingested, "episode": self.agent.schedule.episode}))
+        # under the lock: the training thread and the heartbeat timer both publish, and a
+        # sim must never see the count go back (it would take it for a learner restart)
+        with self.lock:
+            for src in [only] if only else self.sources:
+                src.pub_progress.publish(self.s_prog.encode(self.progress_values(src)))
 
     def status_values(self) -> dict:
         a, sch = self.agent, self.agent.schedule
@@ -316,6 +394,7 @@ class LearnerNode(Node):
                   "eval_return": self.eval_return, "weights_version": self.weights_version,
                   "lost": sum(s.state.lost for s in self.sources),
                   "broken_episodes": sum(s.state.broken_episodes for s in self.sources),
+                  "sim_restarts": sum(s.restarts for s in self.sources),
                   "refused_params": self.gate.refused, "inbox": self.inbox.qsize(),
                   **a.last_losses, **self.drops.as_dict()}
         if len(self.sources) > 1:

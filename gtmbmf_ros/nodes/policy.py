@@ -1,6 +1,7 @@
 """``policy`` node: observations in, commands out, from the latest actor the learner sent."""
 from __future__ import annotations
 
+import numpy as np
 from rclpy.node import Node
 
 from ..core.config import Config
@@ -15,6 +16,10 @@ POLICY_PARAMS = (
               "episodes; evaluation episodes always act deterministically."),
     NodeParam("policy_seed", int, 12345, "Seed of the exploration noise.", 0, 2**31 - 1,
               read_only=True),
+    NodeParam("wait_for_weights", bool, True, "Answer no observation before the learner's "
+              "actor arrived (transient-local, it can take seconds after a restart); the sim "
+              "re-sends the observation, so the loop waits instead of acting at random. Off: "
+              "uniformly random actions until then."),
 )
 
 
@@ -45,12 +50,16 @@ class PolicyNode(Node):
         self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
         self.create_timer(1.0, self.publish_status)
         self.actions = 0
+        self.unweighted = 0        # observations answered before any weights arrived
+        self.held = 0              # observations left unanswered while waiting for weights
         self.exit_code = None
 
     def publish_status(self) -> None:
         values = {"weights_version": self.policy.version, "actions": self.actions,
                   "random_phase": int(self.policy.actor is None or
                                       bool(self.policy.meta.get("random_phase", 0))),
+                  "waiting_for_weights": int(self.policy.actor is None),
+                  "held_no_weights": self.held, "actions_without_weights": self.unweighted,
                   **self.drops.as_dict()}
         self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
 
@@ -60,7 +69,16 @@ class PolicyNode(Node):
         except WireError as exc:
             self.drops.drop("observation", exc)
             return
+        if self.policy.actor is None:
+            if self.p["wait_for_weights"]:
+                self.held += 1
+                return
+            self.unweighted += 1
         action = self.policy.act(o["obs"], explore=self.p["explore"] and not o["eval"])
+        if not np.isfinite(action).all():   # an absurd (finite) observation overflowed
+            self.drops.drop("observation", "nonfinite_action", "the actor's output is not "
+                            "finite for this observation")
+            return
         self.pub.publish(self.s_cmd.encode({"seq": o["seq"], "action": action}, self.dims))
         self.actions += 1
 

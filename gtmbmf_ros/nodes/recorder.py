@@ -6,7 +6,9 @@ re-serialization. Splitting, naming, timestamps and crash semantics live in
 
 Parameters (all read-only after start):
   record_dir      folder holding the runs (default "bags")
-  run_id          run folder name; "" = run_<YYYYmmdd-HHMMSS>
+  run_id          run folder name; "" = run_<YYYYmmdd-HHMMSS>. A plain name (letters, digits,
+                  '.', '_', '-'; no '/', no leading '.'): the run folder is always created
+                  inside record_dir, never elsewhere (``../x`` or ``/abs`` are refused)
   split           "episode" (one bag per episode; the only mode)
   topics          names to record; relative names follow the node namespace
                   (default: observation command reward joint_states transition episode
@@ -23,6 +25,7 @@ Parameters (all read-only after start):
 """
 from __future__ import annotations
 
+import re
 import sys
 import time
 from pathlib import Path
@@ -36,6 +39,22 @@ from ..wire import import_interface
 
 
 MIN_DEPTH, MIN_DEPTH_LATCHED = 100, 4
+RUN_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
+
+
+def run_folder(record_dir: str, run_id: str) -> Path:
+    """``record_dir/run_id``, refusing a run_id that is not a plain folder name (path
+    traversal such as ``../../x``, an absolute path, a separator, a hidden name)."""
+    if not RUN_ID.fullmatch(run_id) or run_id in (".", ".."):
+        raise ValueError(f"run_id={run_id!r}: must be a plain folder name (letters, digits, "
+                         "'.', '_', '-', not starting with '.'); it is created inside "
+                         "record_dir")
+    root = Path(record_dir).expanduser().resolve()
+    run_dir = (root / run_id).resolve()
+    if run_dir.parent != root:          # e.g. record_dir/run_id is a symlink elsewhere
+        raise ValueError(f"run_id={run_id!r}: {root / run_id} resolves to {run_dir}, outside "
+                         f"record_dir {root}")
+    return run_dir
 
 
 def _qos_profile(qos: dict):
@@ -89,7 +108,11 @@ class RecorderNode(Node):
         if stamp not in ("auto", "receive"):
             raise ValueError(f"stamp={stamp!r}: use 'auto' or 'receive'")
         run_id = run_id or time.strftime("run_%Y%m%d-%H%M%S")
-        self.run_dir = Path(record_dir).expanduser().resolve() / run_id
+        try:
+            self.run_dir = run_folder(record_dir, run_id)
+        except ValueError as exc:
+            self.get_logger().fatal(f"refusing to start: {exc}")
+            raise SystemExit(f"recorder: refusing to start: {exc}") from None
 
         self._subs, specs = [], {}
         for entry in topics:

@@ -93,6 +93,9 @@ class SimNode(Node):
         self._recorder_seen = False
         self.last_progress = time.monotonic()
         self.resyncs = 0
+        self.resends = 0             # observations re-published (no command came in time)
+        self.learner_restarts = 0    # times the learner's count went back
+        self.resumed = (0, 0)        # (train episodes, steps) adopted from the learner
         self.last_offer = 0.0
         self.latest_action = np.zeros(self.dims["act_dim"])
         self.exit_code = None
@@ -169,20 +172,58 @@ class SimNode(Node):
             self.offer()
         elif not self.pending and self.awaiting is not None and \
                 now - self.last_offer > self.p["resend_after"]:
+            self.resends += 1
             self.offer()
 
     # -- inputs --------------------------------------------------------------------------
     def on_progress(self, msg) -> None:
         try:
-            ingested = self.schemas["learner_progress"].decode(msg)["ingested"]
+            prog = self.schemas["learner_progress"].decode(msg)
         except WireError as exc:
             self.drops.drop("learner_progress", exc)
             return
+        ingested = prog["ingested"]
+        if not self.learner_seen and self.sim_steps == 0 and \
+                (prog["train_episodes"] or prog["train_steps"] or ingested):
+            self.adopt(prog)
+        elif self.learner_seen and ingested < self.ingested:
+            self.learner_went_back(prog)
         if ingested != self.ingested or not self.learner_seen:
             self.last_progress = time.monotonic()
         self.ingested, self.learner_seen = ingested, True
         if self.pending and not self.lagging():
             self.offer()
+
+    def adopt(self, prog: dict, why: str = "") -> None:
+        """Continue the learner's count for this source (training budget, evaluation blocks)
+        and start the next episode from it: at first contact with a learner that has already
+        trained on this source (this sim was restarted, and has not stepped yet), or when the
+        learner itself restarted."""
+        self.plan.resume(prog["train_episodes"], prog["train_steps"], bool(prog["eval_due"]))
+        self.sent_train = prog["ingested"]      # back-pressure baseline: the learner's count
+        self.resumed = (prog["train_episodes"], prog["train_steps"])
+        self.get_logger().info(
+            f"learner has {prog['train_episodes']} training episodes ({prog['train_steps']} "
+            f"steps) from this source: resuming the run there"
+            + (" with an evaluation block" if prog["eval_due"] else "")
+            + (f" ({why})" if why else ""))
+        self.start_episode()
+
+    def learner_went_back(self, prog: dict) -> None:
+        """The learner counts fewer transitions than it did: it was restarted (from its last
+        checkpoint, or from scratch) and lost what came since. Follow its count, so the run
+        still ends on its budget, and start the episode in progress again (the learner has
+        not seen its beginning)."""
+        self.learner_restarts += 1
+        self.get_logger().warning(
+            f"learner went back from {self.ingested} to {prog['ingested']} training "
+            "transitions (restarted): following its count, episode restarted")
+        if self.episode is not None:
+            ep = self.episode
+            self.pub["episode"].publish(self.schemas["episode"].encode(
+                {"episode": ep.index, "return": self.ep_return, "length": self.step_in_ep,
+                 "eval": int(ep.eval), "terminated": 0, "truncated": 1}))
+        self.adopt(prog, "the learner restarted")
 
     def on_command(self, msg) -> None:
         try:
@@ -255,6 +296,9 @@ class SimNode(Node):
         values = {"seq": self.seq, "sim_steps": self.sim_steps, "sent_train": self.sent_train,
                   "ingested": self.ingested, "stale_commands": self.stale_commands,
                   "physics_errors": self.physics_errors, "resyncs": self.resyncs,
+                  "resends": self.resends, "learner_restarts": self.learner_restarts,
+                  "resumed_train_episodes": self.resumed[0],
+                  "resumed_train_steps": self.resumed[1],
                   "waiting": int(self.pending), **self.drops.as_dict()}
         self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
 

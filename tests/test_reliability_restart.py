@@ -1,0 +1,236 @@
+"""Node restarts: SIGKILL the sim, the policy, then the learner, each mid-episode; the loop
+recovers by itself.
+
+A restarted sim adopts the learner's count for its source (learner_progress train_episodes,
+train_steps, eval_due), so it neither re-runs the training budget nor the evaluation blocks;
+the learner closes the interrupted episode (broken_episodes, sim_restarts in its status). A
+restarted policy answers no observation before the learner's weights reached it
+(wait_for_weights); the sim re-sends the observation meanwhile. A learner restarted from its
+checkpoint (resume: true) counts fewer transitions than the sim sent; the sim follows its count
+and runs the interrupted episode again. The run still ends by itself with exactly total_steps
+training transitions in the buffer: everything the sims sent except the episode the learner
+lost, which was run again.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import torch
+
+import graph
+from probe import Probe
+from reliability import DIMS, MatchedPublisher, buffer_matrix, latest, row_matrix, sigkill
+
+from gtmbmf_ros.core.checkpoint import load_checkpoint
+from gtmbmf_ros.core.networks import Actor
+from gtmbmf_ros.core.results import read_csv
+from gtmbmf_ros.wire import load_schema
+
+pytestmark = pytest.mark.ros
+RECOVER_S = 30.0
+TOTAL = 1400                     # 7 training episodes of 200 steps
+RUN = {"total_steps": TOTAL, "eval_every": 2, "eval_episodes": 1, "updates_per_step": 1,
+       "checkpoint_every": 1, "resume": True}
+
+
+@pytest.fixture
+def probe(ros_env):
+    p = Probe(ros_env.domain_id)
+    yield p
+    p.close()
+
+
+@pytest.fixture
+def recorder(ros_env):
+    """A probe named 'recorder' on every topic the sim publishes: a sim started with
+    wait_for_recorder waits for it, so the probe sees a restarted sim's stream from seq 0."""
+    p = Probe(ros_env.domain_id, name="recorder")
+    for name in ("observation", "reward", "episode", "joint_states"):
+        p.listen(name)
+    yield p
+    p.close()
+
+
+def reset_obs(episode: int) -> np.ndarray:
+    """The observation the sim's env gives at the reset of training episode ``episode``."""
+    from gtmbmf_ros.core.config import load_config
+    from gtmbmf_ros.envs import make_env
+
+    tc = load_config(graph.PARAMS).trainer
+    env = make_env(tc.env_id, seed=tc.seed)
+    obs, _ = env.reset(seed=tc.seed + episode)
+    env.close()
+    return obs
+
+
+def train(probe):
+    return [t for t in probe.messages("transition") if not t["eval"]]
+
+
+def mid_episode(probe, min_episode: int, what: str) -> dict:
+    """Wait for a training transition at step 60..140 of training episode >= min_episode."""
+    return probe.wait_for(lambda: next((t for t in reversed(train(probe))
+                                        if t["episode"] >= min_episode
+                                        and 60 <= t["step"] <= 140), None), 120, what)
+
+
+def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
+    probe = recorder
+    probe.listen("transition", DIMS)
+    for key in ("learner_status", "sim_status", "policy_status"):
+        probe.listen(key, status=True)
+    args = graph.ros_args({**graph.FAST, **RUN, "out_dir": str(tmp_path),
+                           "wait_for_recorder": True})
+    procs = {n: ros_env.spawn_node(f"gtmbmf_ros.nodes.{n}", args)
+             for n in ("learner", "policy", "sim")}
+    recovery = {}
+
+    # -- the sim dies in the middle of training episode 1 ----------------------------------
+    cut = mid_episode(probe, 1, "training episode 1 under way")
+    sigkill(procs["sim"])
+    killed_at = time.monotonic()
+    n_before = len(probe.messages("transition"))
+    last_old = probe.messages("transition")[-1]
+    time.sleep(1.0)
+    procs["sim"] = ros_env.spawn_node("gtmbmf_ros.nodes.sim", args)
+    first_new = probe.wait_for(
+        lambda: next((t for t in probe.messages("transition")[n_before:] if not t["eval"]),
+                     None), RECOVER_S, "a training transition from the restarted sim")
+    recovery["sim"] = time.monotonic() - killed_at
+    old = [t for t in probe.messages("transition")[:n_before] if not t["eval"]]
+    broken = [t for t in old if t["episode"] == cut["episode"]]
+    assert broken[-1]["step"] == len(broken) - 1 >= cut["step"]   # contiguous up to the kill
+    assert last_old["seq"] > 0 and probe.messages("transition")[n_before]["seq"] == 0
+    # the restarted sim continues the learner's count: the next training episode number,
+    # the budget so far, and the evaluation block that is due after an even episode count
+    s = latest(probe, "sim_status", lambda s: s["resumed_train_episodes"] != "0", RECOVER_S,
+               "the restarted sim's status")
+    assert int(s["resumed_train_episodes"]) == cut["episode"] + 1
+    assert int(s["resumed_train_steps"]) == len(old)
+    assert first_new["episode"] == cut["episode"] + 1 and first_new["step"] == 0
+    assert np.allclose(first_new["obs"], reset_obs(first_new["episode"]))   # a fresh reset
+    new_evals = [t for t in probe.messages("transition")[n_before:] if t["eval"]]
+    assert bool(new_evals) == ((cut["episode"] + 1) % RUN["eval_every"] == 0)
+    st = latest(probe, "learner_status", lambda s: s["sim_restarts"] == "1", RECOVER_S,
+                "learner_status after the sim restart")
+    assert st["broken_episodes"] == "1" and st["lost"] == "0", st
+
+    # -- the policy dies in the middle of a later training episode --------------------------
+    cut2 = mid_episode(probe, first_new["episode"], "a training episode of the new sim")
+    sigkill(procs["policy"])
+    killed_at = time.monotonic()
+    n_before = len(probe.messages("transition"))
+    time.sleep(1.0)
+    procs["policy"] = ros_env.spawn_node("gtmbmf_ros.nodes.policy", args)
+    probe.wait_for(lambda: len(probe.messages("transition")) > n_before + 5, RECOVER_S,
+                   "the loop to go on with the restarted policy")
+    recovery["policy"] = time.monotonic() - killed_at
+    ep = [t for t in train(probe) if t["episode"] == cut2["episode"]]
+    assert [t["step"] for t in ep] == list(range(len(ep))), "the episode was not continued"
+    s = latest(probe, "sim_status", lambda s: int(s["resends"]) >= 1, RECOVER_S,
+               "the sim re-sending its observation")
+    pol = latest(probe, "policy_status", lambda s: int(s["actions"]) > 0
+                 and s["weights_version"] != "-1", RECOVER_S, "the new policy acting")
+    # no policy_status from before the restart can show actions_without_weights either
+    assert all(p["actions_without_weights"] == "0" for p in probe.messages("policy_status"))
+
+    # -- the learner dies in the middle of a later training episode -------------------------
+    mid_episode(probe, cut2["episode"] + 1, "a later training episode")
+    sigkill(procs["learner"])
+    killed_at = time.monotonic()
+    saved = load_checkpoint(tmp_path / "checkpoint.pt")["learner"]["sources"]["."]
+    lost_ep = saved["train_episodes"]        # the episode in progress: its start is lost
+    n_before = len(probe.messages("transition"))
+    time.sleep(1.0)
+    procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", args)
+    again = probe.wait_for(      # (a transition or two may still have been in flight)
+        lambda: next((t for t in probe.messages("transition")[n_before:]
+                      if not t["eval"] and t["step"] == 0), None), RECOVER_S,
+        "training after the learner restart")
+    recovery["learner"] = time.monotonic() - killed_at
+    assert (again["episode"], again["step"]) == (lost_ep, 0), again     # run again
+    assert np.allclose(again["obs"], reset_obs(lost_ep))                # from its start
+    s = latest(probe, "sim_status", lambda s: s["learner_restarts"] == "1", RECOVER_S,
+               "the sim following the restarted learner")
+    assert int(s["resumed_train_steps"]) == saved["train_steps"]
+
+    # -- the run ends by itself, on budget ------------------------------------------------
+    assert procs["learner"].wait(240) == 0, ros_env.all_output()
+    ck = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert ck["agent"]["counters"]["env_steps"] == TOTAL
+    assert ck["learner"]["sources"]["."]["train_steps"] == TOTAL
+    # the buffer holds every training transition the sims sent but the abandoned start of
+    # the episode the learner lost (it was run again), in order
+    sent = train(probe)
+    first = next(i for i, t in enumerate(sent) if t["episode"] == lost_ep)
+    restart = next(i for i in range(first + 1, len(sent))
+                   if sent[i]["episode"] == lost_ep and sent[i]["step"] == 0)
+    kept = sent[:first] + sent[restart:]
+    assert len(kept) == TOTAL, "training transitions lost or duplicated"
+    assert np.array_equal(buffer_matrix(ck), row_matrix(kept))
+    status = probe.messages("learner_status")[-1]       # the restarted learner's own counts
+    assert (status["broken_episodes"], status["sim_restarts"], status["lost"]) == \
+        ("0", "0", "0")
+    rows = read_csv(tmp_path / "episodes.csv")
+    assert [int(r["episode"]) for r in rows] == list(range(len(rows)))
+    assert sum(int(r["length"]) for r in rows) == TOTAL
+    assert sorted(int(r["length"]) for r in rows)[0] == len(broken)   # the broken one
+    sim_out = ros_env.output(procs["sim"])
+    assert "resuming the run there" in sim_out and "run complete" in sim_out
+    print(f"\nrecovery after SIGKILL (kill -> first new transition): "
+          + ", ".join(f"{k} {v:.1f} s" for k, v in recovery.items())
+          + f"; broken episode kept {len(broken)} steps; learner kill lost "
+          f"{restart - first} steps (run again); {len(rows)} episodes, "
+          f"{len(read_csv(tmp_path / 'evals.csv'))} evaluations; policy {pol}")
+
+
+def test_policy_waits_for_weights(ros_env, probe, tmp_path):
+    """No weights, no answer (the sim re-sends); weights arrive, the next one is answered.
+    With wait_for_weights false the same observations get uniformly random actions."""
+    probe.listen("command", DIMS)
+    probe.listen("policy_status", status=True)
+    args = graph.ros_args({**graph.FAST, "out_dir": str(tmp_path)})
+    obs = MatchedPublisher(probe, "observation")
+    pub, s_obs = obs.pub, obs.schema
+    waiting = ros_env.spawn_node("gtmbmf_ros.nodes.policy", args)
+    obs.wait_new(0)
+    for seq in range(5):
+        pub.publish(s_obs.encode({"seq": seq, "episode": 0, "step": seq, "eval": 0,
+                                  "obs": [1.0, 0.0, 0.0]}, DIMS))
+    st = latest(probe, "policy_status", lambda s: s["held_no_weights"] == "5", 20,
+                "5 held observations")
+    assert st["actions"] == "0" and st["waiting_for_weights"] == "1"
+    assert probe.messages("command") == []
+
+    actor = Actor(3, 1, [32, 32], np.array([-2.0]), np.array([2.0]))
+    w = load_schema("actor_weights").encode({
+        "version": 1, "state": {k: v.numpy() for k, v in actor.state_dict().items()},
+        "meta": {"obs_dim": 3, "act_dim": 1, "hidden": np.array([32, 32]),
+                 "act_low": np.array([-2.0]), "act_high": np.array([2.0]), "noise": 0.1,
+                 "random_phase": 0}})
+    wpub = probe.publisher("actor_weights")
+    wpub.publish(w)
+    latest(probe, "policy_status", lambda s: s["weights_version"] == "1", 20, "weights")
+    pub.publish(s_obs.encode({"seq": 5, "episode": 0, "step": 5, "eval": 1,
+                              "obs": [1.0, 0.0, 0.0]}, DIMS))
+    cmd = probe.wait_for(lambda: probe.messages("command"), 20, "a command")
+    assert [c["seq"] for c in cmd] == [5]
+    with torch.no_grad():
+        expect = actor(torch.tensor([[1.0, 0.0, 0.0]]))[0].numpy()
+    assert np.allclose(cmd[0]["action"], expect, atol=1e-6)   # eval: mu(s) exactly
+    sigkill(waiting)
+    probe.node.destroy_publisher(wpub)       # its transient-local weights would reach it
+    before = obs.matched_total()
+    eager = ros_env.spawn_node("gtmbmf_ros.nodes.policy", graph.ros_args(
+        {**graph.FAST, "out_dir": str(tmp_path), "wait_for_weights": False}))
+    obs.wait_new(before)
+    n = len(probe.messages("command"))
+    pub.publish(s_obs.encode({"seq": 6, "episode": 0, "step": 6, "eval": 0,
+                              "obs": [1.0, 0.0, 0.0]}, DIMS))
+    got = probe.wait_for(lambda: probe.messages("command")[n:], 20, "an unweighted action")
+    assert got[0]["seq"] == 6 and -2.0 <= got[0]["action"][0] <= 2.0
+    latest(probe, "policy_status", lambda s: s["actions_without_weights"] == "1", 20,
+           "the unweighted action counted")
+    assert eager.poll() is None
