@@ -24,9 +24,11 @@ def plain(value):
 
 def main() -> int:
     out, stop, topics = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3:]
-    probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), name="ns_probe")
+    # named "recorder": the host's sim (wait_for_recorder) starts only once we subscribed
+    probe = Probe(int(os.environ["ROS_DOMAIN_ID"]), name="recorder")
     for t in topics:
         probe.listen("transition", DIMS, topic=t)
+        probe.hold_sim(t.rsplit("/", 1)[0])
     print(f"PROBE READY {topics}", flush=True)
     try:
         while not stop.exists():

@@ -24,6 +24,7 @@ class Probe:
         self.exec.add_node(self.node)
         self.lock = threading.Lock()
         self.got: dict[str, list] = {}
+        self.subscribed: set[str] = set()
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -35,6 +36,7 @@ class Probe:
     def listen(self, schema: str, dims: dict | None = None, topic: str | None = None,
                status: bool = False) -> None:
         s = load_schema(schema)
+        self.subscribed.add(topic or s.topic)
 
         def cb(msg, key=topic or s.topic):
             try:
@@ -45,6 +47,15 @@ class Probe:
             with self.lock:
                 self.got.setdefault(key, []).append(value)
         self.node.create_subscription(s.msg_type(), topic or s.topic, cb, s.qos_profile())
+
+    def hold_sim(self, ns: str = "") -> None:
+        """Subscribe to everything a sim publishes in ``ns``: with the probe named
+        ``recorder`` and the sim's ``wait_for_recorder: true``, the sim starts only once this
+        probe is subscribed, so the probe sees the run from its first message."""
+        for name in ("observation", "reward", "episode", "joint_states", "transition"):
+            topic = f"{ns}/{name}" if ns else name
+            if topic not in self.subscribed:
+                self.listen(name, topic=topic)
 
     def publisher(self, schema: str, topic: str | None = None):
         s = load_schema(schema)

@@ -177,7 +177,7 @@ def test_learner_and_two_sim_hosts(ros_env, hosts, tmp_path):
                              env, "probe")
         ros_env.wait_output(probes[h], "PROBE READY", 60)
         for node, seed in (("policy", {"policy_seed": POLICY_SEED_DEFAULT + i}),
-                           ("sim", {"seed": i * SEED_STRIDE})):
+                           ("sim", {"seed": i * SEED_STRIDE, "wait_for_recorder": True})):
             spawn_in(ros_env, hosts, h, ["-m", f"gtmbmf_ros.nodes.{node}",
                                          *graph.ros_args({**params, **seed}),
                                          "-r", f"__ns:={ns}", "-r", f"/clock:={ns}/clock"],

@@ -82,14 +82,16 @@ SCALE = {**graph.FAST, **LIGHT, "total_steps": 400, "eval_every": 2, "eval_episo
 
 @pytest.mark.ros
 def test_two_pairs_one_learner(ros_env, tmp_path):
-    probe = Probe(ros_env.domain_id)
+    probe = Probe(ros_env.domain_id, name="recorder")   # the sims wait for it (no missed seq)
     try:
         for ns in SOURCES:
             probe.listen("transition", DIMS, topic=f"{ns}/transition")
+            probe.hold_sim(ns)
             probe.listen("policy_status", topic=f"{ns}/policy_status", status=True)
             probe.listen("sim_status", topic=f"{ns}/sim_status", status=True)
         probe.listen("learner_status", topic="/learner_status", status=True)
-        args = ["--params-file", graph.PARAMS, "--out", tmp_path, "pairs:=2"]
+        args = ["--params-file", graph.PARAMS, "--out", tmp_path, "pairs:=2",
+                "--set", "wait_for_recorder=true"]
         for k, v in SCALE.items():
             args += ["--set", f"{k}={launch.ros_value(v)}"]
         proc = ros_env.spawn_node("gtmbmf_ros.launch", args)
