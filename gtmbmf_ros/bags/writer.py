@@ -733,7 +733,7 @@ def recover(bag_dir: str | Path, log: Callable[[str], object] = print) -> Path:
                          f"(killed before the first flush); nothing to recover")
     from . import parse_dir_name
 
-    topics, qos = {}, {}
+    topics = {}
     for ch in channels.values():
         topics[ch.topic] = schemas[ch.schema_id].name if ch.schema_id in schemas else None
     topics = {t: typ for t, typ in topics.items() if typ}

@@ -14,7 +14,7 @@ import time
 import numpy as np
 from rclpy.node import Node
 
-from ..core.config import Config, load_config
+from ..core.config import Config
 from ..core.episodes import EVAL_SEED_OFFSET, Episode, EpisodePlan
 from ..envs import make_env
 from ..envs.factory import joint_state
