@@ -203,6 +203,8 @@ def soak(duration: float, rate: float = 50.0, seed: int = 0, change_every: float
             "exit_codes": codes, "rss": mem,
         }
         return result
+    except TimeoutError as exc:   # a service that did not answer: say what the nodes said
+        raise TimeoutError(f"{exc}\n{net.all_output()[-8000:]}") from None
     finally:
         probe.close()
         net.close()

@@ -9,6 +9,7 @@ schedule that counts finished training episodes from all sources, weights to eve
 """
 from __future__ import annotations
 
+import copy
 import queue
 import threading
 import time
@@ -31,6 +32,7 @@ from ..core.seeding import seed_everything
 from ..core.trainer import EPISODE_FIELDS, EVAL_FIELDS, env_spaces
 from ..envs import make_env
 from ..wire import DropCounter, WireError, encode_status, load_schema
+from .fairlock import FairRLock
 from .params import (NodeParam, ParamGate, config_checks, declare_config, declare_node_params,
                      descriptor)
 from .runtime import run_node
@@ -90,7 +92,7 @@ class LearnerNode(Node):
         env.close()
         self.dims = {"obs_dim": obs_dim, "act_dim": act_dim}
         self.agent = Agent(obs_dim, act_dim, low, high, self.cfg, seed=tc.seed)
-        self.lock = threading.RLock()
+        self.lock = FairRLock()     # executor callbacks are never starved by training
         self.out = Path(tc.out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
         self.ckpt_path = self.out / "checkpoint.pt"
@@ -98,6 +100,7 @@ class LearnerNode(Node):
         self.weights_version = 0
         self.eval_return = float("nan")
         self.exit_code: int | None = None
+        self.pending_ckpt: dict | None = None
         self.t0 = time.perf_counter()
         self.drops = DropCounter(lambda m: self.get_logger().warning(m))
         self.s_tr, self.s_prog, self.s_w, self.s_status = (
@@ -250,6 +253,7 @@ class LearnerNode(Node):
                 continue
             try:
                 self.ingest(self.sources[source], t)
+                self.flush_checkpoint()
             except Exception as exc:  # never die silently: report and stop (close() saves)
                 self.get_logger().error(f"training failed: {exc!r}")
                 self.exit_code = 1
@@ -289,6 +293,7 @@ class LearnerNode(Node):
                 self._end_train_episode(src)
             changed = before[:2] != (a.random_phase(), a.schedule.stage)
             due = a.updates != before[2] and a.updates % self.p["weights_every"] == 0
+        self.flush_checkpoint()
         if changed or due:
             self.publish_weights()
         self.publish_progress(src)
@@ -321,7 +326,7 @@ class LearnerNode(Node):
         st.ep_return, st.ep_length, st.open_episode = 0.0, 0, None
         every = self.cfg.trainer.checkpoint_every
         if every and sch.episode % every == 0:
-            self.checkpoint()
+            self.pending_ckpt = self.snapshot()      # written by ingest() once unlocked
         self.gate.mirror(self._schedule_params())
         self._maybe_finish()
 
@@ -407,15 +412,26 @@ class LearnerNode(Node):
         self.pub_status.publish(encode_status(self.status_values(), "gtmbmf_ros/learner",
                                               stamp=self.get_clock().now().to_msg()))
 
-    def checkpoint(self) -> None:
+    def snapshot(self) -> dict:
+        """The checkpoint payload, copied under the lock (training may go on meanwhile)."""
         with self.lock:
-            save_checkpoint(self.ckpt_path, {
+            return copy.deepcopy({
                 "agent": self.agent.state_dict(), "config": to_dict(self.cfg),
                 "learner": {"weights_version": self.weights_version,
                             "sources": {s.ns or ".": {"train_episodes": s.plan.train_episodes,
                                                       "train_steps": s.plan.train_steps,
                                                       "ingested": s.state.ingested}
                                         for s in self.sources}}})
+
+    def checkpoint(self, payload: dict | None = None) -> None:
+        """Write a snapshot; the (fsync'd, possibly slow) write holds no lock, so parameter
+        services and the heartbeat answer while it runs."""
+        save_checkpoint(self.ckpt_path, payload or self.snapshot())
+
+    def flush_checkpoint(self) -> None:
+        if self.pending_ckpt is not None:
+            payload, self.pending_ckpt = self.pending_ckpt, None
+            self.checkpoint(payload)
 
     def close(self) -> None:
         """Stop training, then final checkpoint and plot, on every way out."""

@@ -5,6 +5,7 @@ is applied in the post-set callback, following ros2/demos' parameter pattern.
 """
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
@@ -94,18 +95,24 @@ class ParamGate:
 
     ``validate(changes) -> reason | None`` sees the whole batch (so an atomic
     ``stage=2, horizon=3`` is judged as a combination); ``apply(changes)`` runs after the
-    values are stored.  ``quiet()`` lets the node mirror its own state into parameters
-    without re-applying it.
+    values are stored.  ``mirror()`` lets the node publish its own state as parameter values
+    without re-applying it; the skip is per thread, so an outside change arriving on the
+    executor while the training thread mirrors is still validated and applied.
     """
 
     def __init__(self, node: Node, checks: dict[str, Callable[[Any], str | None]],
                  validate: Callable[[dict[str, Any]], str | None],
                  apply: Callable[[dict[str, Any]], None]) -> None:
         self.node, self.checks, self._validate, self._apply = node, checks, validate, apply
-        self._mirroring = False
+        self._local = threading.local()
+        self._mirror_lock = threading.Lock()
         self.refused = 0
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
+
+    @property
+    def _mirroring(self) -> bool:
+        return getattr(self._local, "mirroring", False)
 
     def _on_set(self, params: list[Parameter]) -> SetParametersResult:
         if self._mirroring:
@@ -132,11 +139,12 @@ class ParamGate:
 
     def mirror(self, values: dict[str, Any]) -> None:
         """Publish the node's own state (e.g. the schedule's H) as parameter values."""
-        self._mirroring = True
-        try:
-            self.node.set_parameters([Parameter(k, value=v) for k, v in values.items()])
-        finally:
-            self._mirroring = False
+        with self._mirror_lock:
+            self._local.mirroring = True
+            try:
+                self.node.set_parameters([Parameter(k, value=v) for k, v in values.items()])
+            finally:
+                self._local.mirroring = False
 
 
 def config_checks(names: Iterable[str]) -> dict[str, Callable[[Any], str | None]]:
