@@ -131,8 +131,9 @@ def update_cost(cfg, stage: int, reps: int = 50) -> float:
 
 def speed() -> None:
     torch.set_num_threads(1)
+    # one gradient step per env step on both sides (the shipped pendulum config uses UTD 4)
     cfg = load_config("config/pendulum.yaml", {"algo": "ddpg", "learning_starts": 1000,
-                                               "random_steps": 1000})
+                                               "random_steps": 1000, "updates_per_step": 1})
     steps, hidden, batch = 4000, cfg.model.actor_hidden, cfg.learn.batch_size
     ours = our_steps_per_s(cfg, steps)
     theirs = sb3_steps_per_s(steps, 1000, batch, hidden)

@@ -158,3 +158,29 @@ def test_plan_sampling_config_reaches_the_planner_and_is_live():
         assert not torch.allclose(agent.plan(s).action, agent.actor(s))
     with pytest.raises(ValueError):
         agent.set_param("plan_sampling", "cem")
+
+
+def test_buffer_normaliser_stats_are_exact_over_everything_added_even_past_capacity():
+    """The statistics are counted lazily; rows overwritten before any read still count, and a
+    checkpoint round trip keeps them."""
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(2, 1, 7)
+    rows = [(rng.normal(size=2), rng.normal(size=1), float(rng.normal()), rng.normal(size=2))
+            for _ in range(30)]
+    for i, (o, a, r, n) in enumerate(rows):
+        buf.add(o, a, r, n, False, False)
+        if i == 3:
+            buf.in_stats.mean_std()          # one read part-way, then 26 adds unread
+    f32 = lambda x: np.asarray(x, np.float32).astype(np.float64)   # noqa: E731 (stored as float32)
+    x = np.array([np.concatenate([f32(o), f32(a)]) for o, a, _, _ in rows])
+    d = np.array([f32(n) - f32(o) for o, _, _, n in rows])
+    rw = np.array([[f32(r)] for _, _, r, _ in rows])
+    for name, ref in (("in_stats", x), ("delta_stats", d), ("reward_stats", rw)):
+        mean, std = getattr(buf, name).mean_std()
+        assert getattr(buf, name).n == 30
+        np.testing.assert_allclose(mean.numpy(), ref.mean(0), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(std.numpy(), ref.std(0), rtol=1e-5, atol=1e-6)
+    other = ReplayBuffer(2, 1, 7)
+    other.load_state_dict(buf.state_dict())
+    assert other.delta_stats.n == 30
+    np.testing.assert_allclose(other.delta_stats.mean_std()[0], buf.delta_stats.mean_std()[0])

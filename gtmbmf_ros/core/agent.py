@@ -40,9 +40,9 @@ class Agent:
         self.actor_t = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_t = copy.deepcopy(self.critic).requires_grad_(False)
         self.model = WorldModel(obs_dim, act_dim, m.model_hidden, m.termination_head)
-        self.opt_actor = torch.optim.Adam(self.actor.parameters(), lr=lc.actor_lr)
-        self.opt_critic = torch.optim.Adam(self.critic.parameters(), lr=lc.critic_lr)
-        self.opt_model = torch.optim.Adam(self.model.parameters(), lr=lc.model_lr)
+        self.opt_actor = ddpg.adam(self.actor.parameters(), lc.actor_lr)
+        self.opt_critic = ddpg.adam(self.critic.parameters(), lc.critic_lr)
+        self.opt_model = ddpg.adam(self.model.parameters(), lc.model_lr)
         self.buffer = ReplayBuffer(obs_dim, act_dim, lc.buffer_size)
         self.schedule = Schedule(cfg.schedule, max_horizon=int(spec_by_name()["horizon"].hi))
         self.env_steps = 0

@@ -67,15 +67,17 @@ class ReplayBuffer:
         self.pos = 0
         self.size = 0
         self.added = 0
-        self.in_stats = RunningStats(obs_dim + act_dim)
-        self.delta_stats = RunningStats(obs_dim)
-        self.reward_stats = RunningStats(1)
+        self._stats = {"in_stats": RunningStats(obs_dim + act_dim),
+                       "delta_stats": RunningStats(obs_dim), "reward_stats": RunningStats(1)}
+        self._counted = 0          # transitions already in the statistics (``added`` counts all)
 
     def __len__(self) -> int:
         return self.size
 
     def add(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
             terminated: bool, truncated: bool, episode: int = 0) -> None:
+        if self.added - self._counted >= self.capacity:   # the oldest uncounted row goes next
+            self._count()
         i = self.pos
         self.obs[i] = obs
         self.action[i] = action
@@ -87,9 +89,36 @@ class ReplayBuffer:
         self.pos = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
         self.added += 1
-        self.in_stats.add(np.concatenate([self.obs[i], self.action[i]]))
-        self.delta_stats.add(self.next_obs[i] - self.obs[i])
-        self.reward_stats.add(np.array([self.reward[i]]))
+
+    # The world model's normalisers: exact statistics of everything ever added, brought up to
+    # date in one vectorised pass when read, so a DDPG-only run (which never reads them) pays
+    # nothing per step.
+    def _count(self) -> None:
+        n = self.added - self._counted
+        if n <= 0:
+            return
+        idx = (self.pos - n + np.arange(n)) % self.capacity
+        obs, nxt = self.obs[idx], self.next_obs[idx]
+        self._stats["in_stats"].add(np.concatenate([obs, self.action[idx]], axis=1))
+        self._stats["delta_stats"].add(nxt - obs)
+        self._stats["reward_stats"].add(self.reward[idx])
+        self._counted = self.added
+
+    def stats(self, name: str) -> RunningStats:
+        self._count()
+        return self._stats[name]
+
+    @property
+    def in_stats(self) -> RunningStats:
+        return self.stats("in_stats")
+
+    @property
+    def delta_stats(self) -> RunningStats:
+        return self.stats("delta_stats")
+
+    @property
+    def reward_stats(self) -> RunningStats:
+        return self.stats("reward_stats")
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         idx = rng.integers(0, self.size, size=batch_size)
@@ -107,8 +136,7 @@ class ReplayBuffer:
         data = {name: torch.from_numpy(np.ascontiguousarray(v))
                 for name, v in self.ordered().items()}
         return {"data": data, "added": self.added, "capacity": self.capacity,
-                "stats": {k: getattr(self, k).state_dict()
-                          for k in ("in_stats", "delta_stats", "reward_stats")}}
+                "stats": {k: self.stats(k).state_dict() for k in self._stats}}
 
     def load_state_dict(self, state: dict) -> None:
         n = state["data"]["obs"].shape[0]
@@ -118,4 +146,5 @@ class ReplayBuffer:
             getattr(self, name)[:n] = state["data"][name].numpy()
         self.size, self.pos, self.added = n, n % self.capacity, int(state["added"])
         for k, v in state["stats"].items():
-            getattr(self, k).load_state_dict(v)
+            self._stats[k].load_state_dict(v)
+        self._counted = self.added
