@@ -3,6 +3,7 @@
     .venv/bin/python bench/paper_bench.py --task pendulum --seeds 3 [--budget 10000]
         [--methods gtmbmf,ddpg,mbmf,mpc,mve] [--out runs/paper]
     .venv/bin/python bench/paper_bench.py --task pendulum --ablation E_p   # K, terminal, E_rd
+    .venv/bin/python bench/paper_bench.py --task pendulum --variants "K256:num_samples=256;Erd2:reduce_every=2"
 
 A fixed budget per run, resumable (finished runs are reused, interrupted ones resume from
 their checkpoint). Writes per run the trainer's CSVs, and per task ``summary.md`` (median
@@ -56,12 +57,22 @@ def eval_at(evals: list[dict], budget: int) -> float:
     return vals[-1] if vals else float("nan")
 
 
+def quantile(xs: list[float], p: float) -> float:
+    """Linear-interpolated quantile where a run that never reached the threshold is +inf:
+    any interpolation touching inf is inf (numpy would give nan)."""
+    a = sorted(xs)
+    pos = p * (len(a) - 1)
+    lo, hi = int(np.floor(pos)), int(np.ceil(pos))
+    if np.isinf(a[lo]) or np.isinf(a[hi]):
+        return float("inf")
+    return a[lo] + (a[hi] - a[lo]) * (pos - lo)
+
+
 def q(xs: list[float]) -> str:
-    a = np.array([x if x is not None else np.inf for x in xs], float)
-    if not len(a):
+    a = [float(x) if x is not None else float("inf") for x in xs]
+    if not a:
         return "-"
-    med, lo, hi = np.median(a), np.percentile(a, 25), np.percentile(a, 75)
-    return f"{med:.0f} [{lo:.0f}, {hi:.0f}]"
+    return f"{quantile(a, 0.5):.0f} [{quantile(a, 0.25):.0f}, {quantile(a, 0.75):.0f}]"
 
 
 def plot(task: str, runs: dict[str, list[Path]], png: Path) -> None:
@@ -99,6 +110,8 @@ def main() -> None:
     ap.add_argument("--task", choices=TASKS, default="pendulum")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--ablation", choices=ABLATIONS)
+    ap.add_argument("--variants", help="ad-hoc GT-Mb-Mf variants for a sweep: "
+                    "'name:key=value,key=value;name2:...' (values parsed as YAML)")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--budget", type=int)
     ap.add_argument("--eval-every", type=int, default=1)
@@ -108,7 +121,14 @@ def main() -> None:
     config, threshold, budgets = TASKS[args.task]
     budget = args.budget or budgets[-1]
     budgets = tuple(b for b in budgets if b <= budget)
-    if args.ablation:
+    if args.variants:
+        import yaml
+        variants = {}
+        for item in filter(None, args.variants.split(";")):
+            name, _, sets = item.partition(":")
+            variants[name] = {"algo": "gtmbmf", **{k: yaml.safe_load(v) for k, v in (
+                kv.split("=", 1) for kv in filter(None, sets.split(",")))}}
+    elif args.ablation:
         variants = {f"gtmbmf {k}={v}": {"algo": "gtmbmf", k: v}
                     for over in ABLATIONS[args.ablation] for k, v in over.items()}
     else:
@@ -136,7 +156,7 @@ def main() -> None:
     header = (f"| method | steps to eval >= {threshold:g} (median [IQR]; inf = not reached) | "
               + " | ".join(f"eval return @ {b}" for b in budgets) + " |")
     table = "\n".join([header, "|" + "---|" * (2 + len(budgets)), *rows])
-    tag = args.ablation or "methods"
+    tag = args.ablation or ("variants" if args.variants else "methods")
     (root / f"summary_{tag}.md").write_text(
         f"{args.task}, {args.seeds} seeds, budget {budget}, eval every {args.eval_every} "
         f"episodes x {args.eval_episodes} deterministic episodes\n\n{table}\n")
