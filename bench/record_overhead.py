@@ -5,7 +5,8 @@
 
 For each repeat it runs ``python -m gtmbmf_ros.launch --set total_steps=N`` once plain and
 once with ``record:=true`` (alternating, plain first), and reports per mode: wall time,
-env steps/s (from the learner's episodes.csv), and for the recorded runs the bag count,
+env steps / wall (start-up and shutdown included), the loop's own steps/s (first to last
+training-episode end in the learner's episodes.csv), the cost (1 - recorded / plain), and for the recorded runs the bag count,
 bytes on disk, transitions recorded vs env steps, and the recorder's CPU time (from
 /proc, sampled while it runs). Results go to OUT/record_overhead.json and stdout.
 
@@ -85,6 +86,11 @@ def run_once(params: Path | None, steps: int, out: Path, record: bool) -> dict:
         env_steps = int(rows[-1]["env_steps"]) if rows else 0
         res.update(env_steps=env_steps, episodes=len(rows),
                    steps_per_s=round(env_steps / wall, 1) if wall else None)
+        if len(rows) >= 2:   # the loop itself: first to last training-episode end (no start-up,
+            # no shutdown; eval episodes in between count as loop time, not as steps)
+            dt = float(rows[-1]["wall_s"]) - float(rows[0]["wall_s"])
+            ds = int(rows[-1]["env_steps"]) - int(rows[0]["env_steps"])
+            res["loop_steps_per_s"] = round(ds / dt, 2) if dt > 0 else None
     if record:
         from gtmbmf_ros.bags.reader import list_episodes
 
@@ -125,11 +131,14 @@ def main(argv=None) -> int:
         rs = [x for x in results if x["record"] is mode and x.get("rc") == 0]
         if rs:
             summary["record" if mode else "plain"] = {
-                "wall_s": sorted(x["wall_s"] for x in rs)[len(rs) // 2],
-                "steps_per_s": sorted(x.get("steps_per_s") or 0 for x in rs)[len(rs) // 2]}
-    if "plain" in summary and "record" in summary and summary["plain"]["steps_per_s"]:
-        summary["slowdown"] = round(summary["plain"]["steps_per_s"]
-                                    / max(summary["record"]["steps_per_s"], 1e-9), 3)
+                k: sorted(x.get(k) or 0 for x in rs)[len(rs) // 2]
+                for k in ("wall_s", "steps_per_s", "loop_steps_per_s")}
+    if "plain" in summary and "record" in summary:
+        p, r = summary["plain"], summary["record"]
+        # cost = share of loop throughput lost: 1 - recorded / plain
+        for k in ("steps_per_s", "loop_steps_per_s"):
+            if p[k] and r[k]:
+                summary[f"cost_{k}"] = round(1 - r[k] / p[k], 3)
     out = {"steps": args.steps, "repeats": args.repeats, "runs": results, "summary": summary}
     (args.out / "record_overhead.json").write_text(json.dumps(out, indent=2))
     print(json.dumps(summary, indent=2))
