@@ -140,11 +140,15 @@ def speed() -> None:
     print(f"model-free stage, nets {hidden}, batch {batch}, 1 update/step, 1 thread:")
     print(f"  ours {ours:7.1f} steps/s   SB3 DDPG {theirs:7.1f} steps/s   "
           f"ratio {ours / theirs:.2f} (target >= 1.2)")
-    gt = load_config("config/pendulum.yaml")
-    imit, dpg = update_cost(gt, 2), update_cost(gt, 3)
-    print(f"one imitation update (K={gt.planner.num_samples}, H={gt.schedule.horizon}, "
-          f"plan_batch={gt.planner.plan_batch or gt.learn.batch_size}): {imit * 1e3:.2f} ms; "
-          f"one DDPG update: {dpg * 1e3:.2f} ms; ratio {imit / dpg:.2f} (target <= 2)")
+    for label, over in (("paper defaults", {"num_samples": 20, "horizon": 5,
+                                            "plan_sampling": "uniform"}),
+                        ("shipped pendulum config", {})):
+        gt = load_config("config/pendulum.yaml", over)
+        imit, dpg = update_cost(gt, 2), update_cost(gt, 3)
+        print(f"one imitation update, {label} (K={gt.planner.num_samples}, "
+              f"H={gt.schedule.horizon}, {gt.planner.plan_sampling}, plan_batch="
+              f"{gt.planner.plan_batch or gt.learn.batch_size}): {imit * 1e3:.2f} ms; one DDPG "
+              f"update: {dpg * 1e3:.2f} ms; ratio {imit / dpg:.2f} (target <= 2)")
     from core_bench import planner_ms
     for k in (20, 100, 1000):
         print(f"planner K={k:5d} H=5 batch 64: {planner_ms(k):8.2f} ms")
