@@ -120,7 +120,7 @@ def main() -> None:
     args = ap.parse_args()
     config, threshold, budgets = TASKS[args.task]
     budget = args.budget or budgets[-1]
-    budgets = tuple(b for b in budgets if b <= budget)
+    budgets = tuple(b for b in budgets if b <= budget) or (budget,)
     if args.variants:
         import yaml
         variants = {}
@@ -152,10 +152,13 @@ def main() -> None:
                 at[b].append(eval_at(evals, b))
             print(f"{args.task} {name} seed {seed}: steps to {threshold:g}: {found[-1]}, "
                   + ", ".join(f"@{b}: {at[b][-1]:.0f}" for b in budgets), flush=True)
-        rows.append(f"| {name} | {q(found)} | " + " | ".join(q(at[b]) for b in budgets) + " |")
+        per_seed = ", ".join("-" if f is None else str(f) for f in found)
+        rows.append(f"| {name} | {q(found)} | {per_seed} | "
+                    + " | ".join(q(at[b]) for b in budgets) + " |")
     header = (f"| method | steps to eval >= {threshold:g} (median [IQR]; inf = not reached) | "
+              "per seed (- = not reached) | "
               + " | ".join(f"eval return @ {b}" for b in budgets) + " |")
-    table = "\n".join([header, "|" + "---|" * (2 + len(budgets)), *rows])
+    table = "\n".join([header, "|" + "---|" * (3 + len(budgets)), *rows])
     tag = args.ablation or ("variants" if args.variants else "methods")
     (root / f"summary_{tag}.md").write_text(
         f"{args.task}, {args.seeds} seeds, budget {budget}, eval every {args.eval_every} "
