@@ -54,8 +54,11 @@ def make_sb3(algo: str, seed: int, env, **over):
     return getattr(sb3, algo)("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **hp, **kw)
 
 
-def learn(seeds: int, budget: int) -> None:
+def learn(seeds: int, budget: int, algos: list[str]) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(1)     # as our runs; 2 spinning intra-op threads on 2 shared cores
+    #                              slowed SB3 about 10x
 
     class Eval(BaseCallback):
         def __init__(self, env, seed):
@@ -69,7 +72,7 @@ def learn(seeds: int, budget: int) -> None:
                 self.rows.append((self.num_timesteps, mean))
             return True
 
-    for algo in ZOO:
+    for algo in algos:
         hits, at = [], {3000: [], 10_000: [], 20_000: []}
         for seed in range(seeds):
             torch.manual_seed(seed)
@@ -160,11 +163,12 @@ def main() -> None:
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--budget", type=int, default=20_000)
+    ap.add_argument("--algos", default=",".join(ZOO), help="subset of " + ",".join(ZOO))
     args = ap.parse_args()
     if args.speed or not args.learn:
         speed()
     if args.learn:
-        learn(args.seeds, args.budget)
+        learn(args.seeds, args.budget, args.algos.split(","))
 
 
 if __name__ == "__main__":
