@@ -413,15 +413,20 @@ class LearnerNode(Node):
                                               stamp=self.get_clock().now().to_msg()))
 
     def snapshot(self) -> dict:
-        """The checkpoint payload, copied under the lock (training may go on meanwhile)."""
+        """The checkpoint payload, copied under the lock (training may go on meanwhile). The
+        buffer's state is already a fresh copy (ordered rows); everything else is deep-copied."""
         with self.lock:
-            return copy.deepcopy({
-                "agent": self.agent.state_dict(), "config": to_dict(self.cfg),
+            agent = self.agent.state_dict()
+            buffer = agent.pop("buffer")
+            payload = copy.deepcopy({
+                "agent": agent, "config": to_dict(self.cfg),
                 "learner": {"weights_version": self.weights_version,
                             "sources": {s.ns or ".": {"train_episodes": s.plan.train_episodes,
                                                       "train_steps": s.plan.train_steps,
                                                       "ingested": s.state.ingested}
                                         for s in self.sources}}})
+        payload["agent"]["buffer"] = buffer
+        return payload
 
     def checkpoint(self, payload: dict | None = None) -> None:
         """Write a snapshot; the (fsync'd, possibly slow) write holds no lock, so parameter
