@@ -31,8 +31,12 @@ from gtmbmf_ros.wire import load_schema
 pytestmark = pytest.mark.ros
 RECOVER_S = 30.0
 TOTAL = 1400                     # 7 training episodes of 200 steps
+# resync_after: the sim waits for a restarted learner instead of running on without it after
+# 5 s (the default); a learner restart on a loaded 2-core CI machine can take longer than that
+# (process start, torch and rclpy imports), and running on is a different path from the one
+# this test checks (the lost episode is run again, from its start)
 RUN = {"total_steps": TOTAL, "eval_every": 2, "eval_episodes": 1, "updates_per_step": 1,
-       "checkpoint_every": 1, "resume": True}
+       "checkpoint_every": 1, "resume": True, "resync_after": RECOVER_S}
 
 
 @pytest.fixture
@@ -150,7 +154,8 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
                       if not t["eval"] and t["step"] == 0), None), RECOVER_S,
         "training after the learner restart")
     recovery["learner"] = time.monotonic() - killed_at
-    assert (again["episode"], again["step"]) == (lost_ep, 0), again     # run again
+    assert (again["episode"], again["step"]) == (lost_ep, 0), \
+        f"{again}\n{ros_env.all_output()[-6000:]}"                      # run again
     assert np.allclose(again["obs"], reset_obs(lost_ep))                # from its start
     s = latest(probe, "sim_status", lambda s: s["learner_restarts"] == "1", RECOVER_S,
                "the sim following the restarted learner")
