@@ -29,12 +29,9 @@ def main() -> None:
     for src in args.runs:
         over = {**json.loads((src / "done.json").read_text()), "total_steps": args.budget}
         dst = args.out / src.name
-        if not (dst / "done.json").exists():
-            if dst.exists():                 # an interrupted extension: resume it
-                pass
-            else:
-                shutil.copytree(src, dst)
-                (dst / "done.json").unlink()
+        if not dst.exists():                 # else: a finished or interrupted extension
+            shutil.copytree(src, dst)
+            (dst / "done.json").unlink()
         ev = run_training(args.config, over, dst)
         print(f"{src.name} to {args.budget}: steps to {args.threshold:g}: "
               f"{steps_to(ev, args.threshold)}, last eval {float(ev[-1]['eval_return']):.0f} "
