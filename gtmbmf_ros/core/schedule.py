@@ -1,7 +1,10 @@
 """The GT-Mb-Mf stage/horizon schedule as a small pure object.
 
 Stage 1: model-free pre-training (E_p episodes); stage 2: model-based imitation at horizon H,
-which drops by 1 every E_rd episodes; stage 3: model-free fine-tuning (H = 0).  Its state can be
+which drops by 1 every E_rd episodes; stage 3: model-free fine-tuning (H = 0).  E_p, E_rd and
+E_mb can instead be counted in env steps (``pretrain_steps`` etc.): on tasks that terminate
+early, the first episodes last a few steps, and an episode count would end imitation before the
+world model has seen any data.  Transitions still happen at episode ends, as in the paper.  Its state can be
 read, set from outside (ROS parameters) and saved; a change takes effect at the next update
 because the agent reads the schedule on every update.
 """
@@ -21,6 +24,8 @@ class ScheduleState:
     stage: int = PRETRAIN
     horizon: int = 0          # current planning horizon H
     since_change: int = 0     # stage-2 episodes since H last changed
+    env_steps: int = 0        # env steps at the last episode end
+    change_step: int = 0      # env steps when H (or the stage) last changed
 
 
 class Schedule:
@@ -32,7 +37,7 @@ class Schedule:
         self.state = ScheduleState(horizon=cfg.horizon)
         if cfg.algo == "mpc":            # pure MPC: plan at a fixed H for ever
             self.state.stage = IMITATION
-        elif cfg.pretrain_episodes == 0:
+        elif cfg.pretrain_episodes == 0 and cfg.pretrain_steps == 0:
             self._enter_imitation()
 
     # -- reading -------------------------------------------------------------------------
@@ -57,27 +62,41 @@ class Schedule:
     def _enter_imitation(self) -> None:
         uses_planner = self.cfg.algo in ("gtmbmf", "mbmf")
         self.state.since_change = 0
+        self.state.change_step = self.state.env_steps
         if uses_planner and self.state.horizon > 0:
             self.state.stage = IMITATION
         else:
             self.state.stage, self.state.horizon = FINETUNE, 0
 
-    def end_episode(self) -> None:
-        """Count one finished training episode and apply Algorithm 1's transitions."""
+    def end_episode(self, env_steps: int | None = None) -> None:
+        """Count one finished training episode and apply Algorithm 1's transitions.
+
+        ``env_steps`` is the agent's total so far; the step-counted knobs need it (without it
+        the count stays where it was, so only the episode-counted knobs can fire)."""
         st, cfg = self.state, self.cfg
         st.episode += 1
+        if env_steps is not None:
+            st.env_steps = int(env_steps)
         if cfg.algo == "mpc":
             return
         if st.stage == PRETRAIN:
-            if st.episode >= cfg.pretrain_episodes:
+            done = (st.env_steps >= cfg.pretrain_steps if cfg.pretrain_steps
+                    else st.episode >= cfg.pretrain_episodes)
+            if done:
                 self._enter_imitation()
             return
         if st.stage == IMITATION:
             st.since_change += 1
-            period = cfg.imitation_episodes if cfg.algo == "mbmf" else cfg.reduce_every
-            if st.since_change >= period:
+            mbmf = cfg.algo == "mbmf"
+            steps = cfg.imitation_steps if mbmf else cfg.reduce_every_steps
+            if steps:
+                due = st.env_steps - st.change_step >= steps
+            else:
+                due = st.since_change >= (cfg.imitation_episodes if mbmf else cfg.reduce_every)
+            if due:
                 st.since_change = 0
-                st.horizon = 0 if cfg.algo == "mbmf" else st.horizon - 1
+                st.change_step = st.env_steps
+                st.horizon = 0 if mbmf else st.horizon - 1
                 if st.horizon == 0:
                     st.stage = FINETUNE
 
@@ -114,6 +133,7 @@ class Schedule:
             raise ValueError(reason)
         self.state.stage, self.state.horizon = self._resolve(stage, horizon)
         self.state.since_change = 0
+        self.state.change_step = self.state.env_steps
 
     def state_dict(self) -> dict:
         return asdict(self.state)
