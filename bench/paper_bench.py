@@ -47,8 +47,10 @@ ABLATIONS = {
 def matched_mbmf(config: str) -> dict:
     """Mb-Mf imitates for as many episodes as GT-Mb-Mf does (H * E_rd), as in the paper."""
     from gtmbmf_ros.core.config import load_config
-    cfg = load_config(config)
-    return {"imitation_episodes": cfg.schedule.horizon * cfg.schedule.reduce_every}
+    sc = load_config(config).schedule
+    if sc.reduce_every_steps:                    # a step-counted schedule: match it in steps
+        return {"imitation_steps": sc.horizon * sc.reduce_every_steps}
+    return {"imitation_episodes": sc.horizon * sc.reduce_every}
 
 
 def eval_at(evals: list[dict], budget: int) -> float:

@@ -37,6 +37,12 @@
     model_updates_per_step: 1
     # Gaussian action noise std, as a fraction of the half action range. [0, 10]
     exploration_noise: 0.1
+    # Beyond the paper (TD3's clipped double Q): a second critic head; TD targets and the planner's terminal value use the smaller of the two, against Q over-estimation. (read-only at runtime)
+    twin_critic: false
+    # Beyond the paper (TD3's target policy smoothing): Gaussian noise std on mu'(s') in the TD target, as a fraction of the half action range, clipped at 2.5 std (0: DDPG; TD3: 0.2). [0, 10]
+    target_noise: 0.0
+    # Actor (DPG or imitation) and target updates once every this many critic updates (1: DDPG; TD3: 2). [1, 64]
+    policy_delay: 1
     # MVE: imagined steps in the critic target (paper: 2 worked). [1, 50]
     mve_horizon: 2
     # --- planner ---
@@ -63,6 +69,12 @@
     reduce_every: 5
     # E_mb: length of the imitation stage for algo=mbmf. [1, 1e+06]
     imitation_episodes: 10
+    # E_p counted in env steps (0: count pretrain_episodes). Stage 1 ends at the first episode end at or after this many env steps; for early-terminating tasks, whose first episodes are a few steps long. [0, 1e+10]
+    pretrain_steps: 2000
+    # E_rd counted in env steps (0: count reduce_every): H drops by 1 at the first episode end this many env steps after it last changed. [0, 1e+10]
+    reduce_every_steps: 1000
+    # E_mb counted in env steps (0: count imitation_episodes). [0, 1e+10]
+    imitation_steps: 0
     # --- trainer ---
     # Gymnasium id of the task. (read-only at runtime)
     env_id: InvertedPendulum-v5

@@ -184,3 +184,87 @@ def test_buffer_normaliser_stats_are_exact_over_everything_added_even_past_capac
     other.load_state_dict(buf.state_dict())
     assert other.delta_stats.n == 30
     np.testing.assert_allclose(other.delta_stats.mean_std()[0], buf.delta_stats.mean_std()[0])
+
+
+def test_twin_critic_targets_bootstrap_from_the_smaller_head():
+    from gtmbmf_ros.core import ddpg
+    from gtmbmf_ros.core.networks import Actor, Critic
+    from gtmbmf_ros.core.replay_buffer import Batch
+    torch.manual_seed(0)
+    critic = Critic(3, 1, [16], twin=True)
+    s, a = torch.randn(64, 3), torch.rand(64, 1) * 2 - 1
+    q1, q2 = critic.heads(s, a)
+    assert not torch.allclose(q1, q2)                       # two independent heads
+    assert torch.equal(critic(s, a), q1)                    # the actor ascends head 1
+    assert torch.equal(critic.value(s, a), torch.minimum(q1, q2))
+    single = Critic(3, 1, [16])
+    assert torch.equal(single.value(s, a), single(s, a)) and len(single.heads(s, a)) == 1
+    actor = Actor(3, 1, [16], [-1.0], [1.0])
+    batch = Batch(obs=s, action=a, reward=torch.ones(64), next_obs=s,
+                  terminated=torch.zeros(64))
+    want = 1.0 + 0.9 * critic.value(s, actor(s))
+    assert torch.allclose(ddpg.td_target(batch, actor, critic, 0.9), want)
+    # a critic step lowers both heads' errors
+    opt = torch.optim.Adam(critic.parameters(), lr=1e-2)
+    target = torch.zeros(64)
+    before = [float((q - target).pow(2).mean().detach()) for q in critic.heads(s, a)]
+    for _ in range(20):
+        ddpg.critic_step(critic, opt, Batch(s, a, target, s, target), target)
+    after = [float((q - target).pow(2).mean().detach()) for q in critic.heads(s, a)]
+    assert all(x < 0.5 * y for x, y in zip(after, before)), (before, after)
+
+
+def test_target_smoothing_noise_is_clipped_and_stays_in_the_action_box():
+    from gtmbmf_ros.core import ddpg
+    from gtmbmf_ros.core.networks import Actor
+    torch.manual_seed(0)
+    actor = Actor(3, 2, [16], [-2.0, 0.0], [2.0, 1.0])
+    s = torch.randn(5000, 3)
+    mu = actor(s).detach()
+    assert torch.equal(ddpg.smoothed_action(actor, s, 0.0), mu)
+    a = ddpg.smoothed_action(actor, s, 0.2)
+    half = torch.tensor([2.0, 0.5])
+    assert ((a - mu).abs() <= 0.5 * half + 1e-6).all()      # clipped at 2.5 x 0.2
+    assert (a >= torch.tensor([-2.0, 0.0])).all() and (a <= torch.tensor([2.0, 1.0])).all()
+    inside = ((mu - torch.tensor([-2.0, 0.0])) > 0.5 * half).all(1) & \
+             ((torch.tensor([2.0, 1.0]) - mu) > 0.5 * half).all(1)
+    std = ((a - mu)[inside] / half).std(0)                   # away from the edges: std ~0.2
+    assert ((std > 0.15) & (std < 0.2)).all(), std           # (clipping trims it a little)
+
+
+def test_policy_delay_updates_actor_and_targets_every_nth_critic_step():
+    torch.manual_seed(0)
+    cfg = small_cfg(policy_delay=3, twin_critic=True, target_noise=0.2)
+    cfg.schedule.algo = "ddpg"
+    agent = Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), cfg, 0)
+    drive(agent, 40)                              # fills past learning_starts
+    changed = []
+    for _ in range(6):
+        before = [p.clone() for p in agent.actor.parameters()]
+        target_before = [p.clone() for p in agent.critic_t.parameters()]
+        agent.observe(np.zeros(3, np.float32), np.zeros(1, np.float32), 0.0,
+                      np.zeros(3, np.float32), False, False)
+        losses = agent.update()
+        moved = any(not torch.equal(a, b) for a, b in zip(before, agent.actor.parameters()))
+        t_moved = any(not torch.equal(a, b)
+                      for a, b in zip(target_before, agent.critic_t.parameters()))
+        assert moved == t_moved == ("actor_loss" in losses)
+        changed.append(moved)
+    assert sum(changed) == 2 and changed.index(True) in (0, 1, 2)
+    n = agent.critic_steps
+    assert changed == [(n - 6 + i + 1) % 3 == 0 for i in range(6)]
+
+
+def test_planner_terminal_value_uses_the_smaller_twin_head():
+    from gtmbmf_ros.core.networks import Actor, Critic
+    from gtmbmf_ros.core.planner import sample_sequences, score_sequences
+    torch.manual_seed(0)
+    model, actor = WorldModel(3, 1, [16]), Actor(3, 1, [16], [-1.0], [1.0])
+    critic = Critic(3, 1, [16], twin=True)
+    with torch.no_grad():
+        critic.net2[-1].bias.fill_(-1000.0)        # head 2 is far below head 1 everywhere
+    s = torch.randn(4, 3)
+    seqs = sample_sequences(4, 8, 2, torch.tensor([-1.0]), torch.tensor([1.0]))
+    diff = (score_sequences(s, seqs, model, actor, critic, 0.9, True)
+            - score_sequences(s, seqs, model, actor, critic, 0.9, False))
+    assert (diff < -0.81 * 900).all()               # gamma^H x (about -1000)

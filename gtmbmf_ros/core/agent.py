@@ -36,7 +36,7 @@ class Agent:
         self.high = torch.as_tensor(act_high, dtype=torch.float32)
         m, lc = cfg.model, cfg.learn
         self.actor = Actor(obs_dim, act_dim, m.actor_hidden, self.low, self.high)
-        self.critic = Critic(obs_dim, act_dim, m.critic_hidden)
+        self.critic = Critic(obs_dim, act_dim, m.critic_hidden, lc.twin_critic)
         self.actor_t = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_t = copy.deepcopy(self.critic).requires_grad_(False)
         self.model = WorldModel(obs_dim, act_dim, m.model_hidden, m.termination_head)
@@ -47,6 +47,7 @@ class Agent:
         self.schedule = Schedule(cfg.schedule, max_horizon=int(spec_by_name()["horizon"].hi))
         self.env_steps = 0
         self.updates = 0
+        self.critic_steps = 0     # policy_delay counts these
         self.last_losses: dict[str, float] = {}
 
     # -- acting --------------------------------------------------------------------------
@@ -128,8 +129,12 @@ class Agent:
             target = ddpg.mve_target(batch, self.actor_t, self.critic_t, self.model, lc.gamma,
                                      lc.mve_horizon)
         else:
-            target = ddpg.td_target(batch, self.actor_t, self.critic_t, lc.gamma)
+            target = ddpg.td_target(batch, self.actor_t, self.critic_t, lc.gamma,
+                                    lc.target_noise)
         out = {"critic_loss": ddpg.critic_step(self.critic, self.opt_critic, batch, target)}
+        self.critic_steps += 1
+        if self.critic_steps % lc.policy_delay:
+            return out
         if self.schedule.imitating:
             states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
             labels = self.plan(states).action
@@ -142,7 +147,7 @@ class Agent:
         return out
 
     def end_episode(self) -> None:
-        self.schedule.end_episode()
+        self.schedule.end_episode(self.env_steps)
 
     # -- live changes --------------------------------------------------------------------
     def set_param(self, name: str, value) -> None:
@@ -166,7 +171,8 @@ class Agent:
             **{n: getattr(self, n).state_dict() for n in nets},
             "buffer": self.buffer.state_dict(),
             "schedule": self.schedule.state_dict(),
-            "counters": {"env_steps": self.env_steps, "updates": self.updates},
+            "counters": {"env_steps": self.env_steps, "updates": self.updates,
+                         "critic_steps": self.critic_steps},
             "rng": {"numpy": self.rng.bit_generator.state, "planner": self.gen.get_state(),
                     "torch": torch.get_rng_state()},
         }
@@ -179,6 +185,7 @@ class Agent:
         self.schedule.load_state_dict(state["schedule"])
         self.env_steps = int(state["counters"]["env_steps"])
         self.updates = int(state["counters"]["updates"])
+        self.critic_steps = int(state["counters"].get("critic_steps", self.updates))
         self.rng.bit_generator.state = state["rng"]["numpy"]
         self.gen.set_state(state["rng"]["planner"])
         torch.set_rng_state(state["rng"]["torch"])

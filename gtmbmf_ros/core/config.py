@@ -62,6 +62,15 @@ class LearnConfig:
     model_updates_per_step: int = knob(1, "Dynamics/reward updates per env step.", 0, 64)
     exploration_noise: float = knob(0.1, "Gaussian action noise std, as a fraction of the "
                                     "half action range.", 0.0, 10.0)
+    twin_critic: bool = knob(False, "Beyond the paper (TD3's clipped double Q): a second "
+                             "critic head; TD targets and the planner's terminal value use the "
+                             "smaller of the two, against Q over-estimation.", read_only=True)
+    target_noise: float = knob(0.0, "Beyond the paper (TD3's target policy smoothing): "
+                               "Gaussian noise std on mu'(s') in the TD target, as a fraction "
+                               "of the half action range, clipped at 2.5 std (0: DDPG; TD3: "
+                               "0.2).", 0.0, 10.0)
+    policy_delay: int = knob(1, "Actor (DPG or imitation) and target updates once every this "
+                             "many critic updates (1: DDPG; TD3: 2).", 1, 64)
     mve_horizon: int = knob(2, "MVE: imagined steps in the critic target (paper: 2 worked).",
                             1, 50)
 
@@ -104,6 +113,15 @@ class ScheduleConfig:
                              1, 1_000_000)
     imitation_episodes: int = knob(10, "E_mb: length of the imitation stage for algo=mbmf.",
                                    1, 1_000_000)
+    pretrain_steps: int = knob(0, "E_p counted in env steps (0: count pretrain_episodes). "
+                               "Stage 1 ends at the first episode end at or after this many "
+                               "env steps; for early-terminating tasks, whose first episodes "
+                               "are a few steps long.", 0, 10**10)
+    reduce_every_steps: int = knob(0, "E_rd counted in env steps (0: count reduce_every): H "
+                                   "drops by 1 at the first episode end this many env steps "
+                                   "after it last changed.", 0, 10**10)
+    imitation_steps: int = knob(0, "E_mb counted in env steps (0: count imitation_episodes).",
+                                0, 10**10)
 
 
 @dataclass

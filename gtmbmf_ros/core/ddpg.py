@@ -10,9 +10,22 @@ from .replay_buffer import Batch
 
 
 @torch.no_grad()
-def td_target(batch: Batch, actor_t: Actor, critic_t: Critic, gamma: float) -> torch.Tensor:
-    """r + (1 - d) gamma Q'(s', mu'(s'))."""
-    q_next = critic_t(batch.next_obs, actor_t(batch.next_obs))
+def smoothed_action(actor_t: Actor, obs: torch.Tensor, noise: float) -> torch.Tensor:
+    """mu'(s), plus TD3's target policy smoothing when ``noise`` > 0: Gaussian noise of std
+    ``noise`` x the half action range, clipped at 2.5 std (TD3's 0.2 / 0.5), kept in the box."""
+    a = actor_t(obs)
+    if noise <= 0:
+        return a
+    eps = (torch.randn_like(a) * noise).clamp(-2.5 * noise, 2.5 * noise) * actor_t.scale
+    return torch.max(torch.min(a + eps, actor_t.bias + actor_t.scale),
+                     actor_t.bias - actor_t.scale)
+
+
+@torch.no_grad()
+def td_target(batch: Batch, actor_t: Actor, critic_t: Critic, gamma: float,
+              noise: float = 0.0) -> torch.Tensor:
+    """r + (1 - d) gamma Q'(s', mu'(s')); Q' is the smaller head with a twin critic."""
+    q_next = critic_t.value(batch.next_obs, smoothed_action(actor_t, batch.next_obs, noise))
     return batch.reward + (1.0 - batch.terminated) * gamma * q_next
 
 
@@ -33,13 +46,17 @@ def mve_target(batch: Batch, actor_t: Actor, critic_t: Critic, model: WorldModel
         ret = ret + (gamma ** k) * alive * r
         if p_term is not None:
             alive = alive * (p_term < 0.5).float()
-    ret = ret + (gamma ** horizon) * alive * critic_t(s, actor_t(s))
+    ret = ret + (gamma ** horizon) * alive * critic_t.value(s, actor_t(s))
     return batch.reward + gamma * ret
 
 
 def critic_step(critic: Critic, opt: torch.optim.Optimizer, batch: Batch,
                 target: torch.Tensor) -> float:
-    loss = F.mse_loss(critic(batch.obs, batch.action), target)
+    """Regress every critic head on the same target (the sum of their MSEs)."""
+    qs = critic.heads(batch.obs, batch.action)
+    loss = F.mse_loss(qs[0], target)
+    for q in qs[1:]:
+        loss = loss + F.mse_loss(q, target)
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()

@@ -28,9 +28,12 @@ TASKS: dict[str, dict[str, Any]] = {
                  "plan_sampling": "mixed", "plan_noise": 0.3,
                  # make run stays a few minutes; the benches evaluate every episode x 10
                  "eval_every": 2, "eval_episodes": 5},
+    # Early-terminating tasks count E_p and E_rd in env steps (the first episodes last a few
+    # steps; counted in episodes, imitation was over after a few hundred steps: docs/results.md)
     "inverted_pendulum": {"env_id": "InvertedPendulum-v5", "out_dir": "runs/inverted_pendulum",
                           "total_steps": 20_000, "termination_head": True,
-                          "pretrain_episodes": 10, "reduce_every": 5, "plan_batch": 64},
+                          "pretrain_episodes": 10, "reduce_every": 5, "plan_batch": 64,
+                          "pretrain_steps": 2000, "reduce_every_steps": 1000},
     "half_cheetah": {"env_id": "HalfCheetah-v5", "out_dir": "runs/half_cheetah",
                      "total_steps": 50_000, "random_steps": 5000, "pretrain_episodes": 5,
                      "reduce_every": 5, "plan_batch": 64, "eval_every": 5, "eval_episodes": 5,
@@ -38,11 +41,11 @@ TASKS: dict[str, dict[str, Any]] = {
     "hopper": {"env_id": "Hopper-v5", "out_dir": "runs/hopper", "total_steps": 100_000,
                "random_steps": 5000, "termination_head": True, "pretrain_episodes": 20,
                "reduce_every": 10, "plan_batch": 64, "eval_every": 10, "eval_episodes": 5,
-               "model_hidden": [200, 200]},
+               "model_hidden": [200, 200], "pretrain_steps": 10_000, "reduce_every_steps": 2000},
     "walker2d": {"env_id": "Walker2d-v5", "out_dir": "runs/walker2d", "total_steps": 100_000,
                  "random_steps": 5000, "termination_head": True, "pretrain_episodes": 20,
                  "reduce_every": 10, "plan_batch": 64, "eval_every": 10, "eval_episodes": 5,
-                 "model_hidden": [200, 200]},
+                 "model_hidden": [200, 200], "pretrain_steps": 10_000, "reduce_every_steps": 2000},
 }
 
 NODE_BLOCKS = """

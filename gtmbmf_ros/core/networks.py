@@ -31,14 +31,31 @@ class Actor(nn.Module):
 
 
 class Critic(nn.Module):
-    """Q(s, a)."""
+    """Q(s, a), optionally with a second head for clipped double Q (TD3).
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int]) -> None:
+    ``forward`` is the first head (what the actor ascends); ``value`` is the smaller of the
+    heads (what TD targets and the planner's terminal value bootstrap from, so an
+    over-estimating head cannot inflate them); ``heads`` gives every head for the loss.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], twin: bool = False) -> None:
         super().__init__()
         self.net = mlp(obs_dim + act_dim, 1, hidden)
+        self.net2 = mlp(obs_dim + act_dim, 1, hidden) if twin else None
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, act], -1)).squeeze(-1)
+
+    def heads(self, obs: torch.Tensor, act: torch.Tensor) -> list[torch.Tensor]:
+        x = torch.cat([obs, act], -1)
+        nets = [self.net] if self.net2 is None else [self.net, self.net2]
+        return [net(x).squeeze(-1) for net in nets]
+
+    def value(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        if self.net2 is None:
+            return self(obs, act)
+        q1, q2 = self.heads(obs, act)
+        return torch.minimum(q1, q2)
 
 
 class Normalizer(nn.Module):

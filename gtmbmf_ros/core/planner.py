@@ -49,7 +49,7 @@ def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldM
         if p_term is not None:
             alive = alive * (p_term < 0.5).float()
     if terminal_value:
-        score = score + (gamma ** horizon) * alive * critic_t(s, actor_t(s))
+        score = score + (gamma ** horizon) * alive * critic_t.value(s, actor_t(s))
     return score.view(b, k)
 
 
