@@ -18,7 +18,7 @@
     # Soft target update rate for Q' and mu'. [0, 1]
     tau: 0.005
     # Actor learning rate (paper: 1e-4). [1e-07, 1]
-    actor_lr: 0.0001
+    actor_lr: 0.001
     # Critic learning rate (paper: 1e-3). [1e-07, 1]
     critic_lr: 0.001
     # Dynamics/reward model learning rate (paper: 1e-3). [1e-07, 1]
@@ -38,22 +38,22 @@
     # Gaussian action noise std, as a fraction of the half action range. [0, 10]
     exploration_noise: 0.1
     # Beyond the paper (TD3's clipped double Q): a second critic head; TD targets and the planner's terminal value use the smaller of the two, against Q over-estimation. (read-only at runtime)
-    twin_critic: false
+    twin_critic: true
     # Beyond the paper (TD3's target policy smoothing): Gaussian noise std on mu'(s') in the TD target, as a fraction of the half action range, clipped at 2.5 std (0: DDPG; TD3: 0.2). [0, 10]
-    target_noise: 0.0
+    target_noise: 0.2
     # Actor (DPG or imitation) and target updates once every this many critic updates (1: DDPG; TD3: 2). [1, 64]
-    policy_delay: 1
+    policy_delay: 2
     # MVE: imagined steps in the critic target (paper: 2 worked). [1, 50]
     mve_horizon: 2
     # --- planner ---
     # K: action sequences sampled per start state (paper: 20). [1, 100000]
-    num_samples: 20
+    num_samples: 64
     # Add gamma^H Q'(s_H, mu'(s_H)) to each score (off: the paper's original Mb-Mf planner).
     terminal_value: true
     # Beyond the paper: one of the K sequences is the target actor's own rollout, so a label is never worse than mu' under the model.
     include_policy: false
     # uniform: the paper's random shooting in the action box; policy (beyond the paper): K Gaussian perturbations of the online actor's model rollout, the unperturbed one included; mixed: half of K such perturbations, half uniform.
-    plan_sampling: uniform
+    plan_sampling: mixed
     # plan_sampling=policy/mixed: perturbation std as a fraction of the half action range. [0, 10]
     plan_noise: 0.3
     # Start states labelled per imitation update (0: the whole minibatch). [0, 65536]
@@ -62,11 +62,11 @@
     # gtmbmf | ddpg (H = 0 throughout) | mbmf (fixed H for imitation_episodes, then a hard switch) | mpc (act with the planner) | mve (DDPG with model-based value expansion). (read-only at runtime)
     algo: gtmbmf
     # E_p: model-free pre-training episodes (stage 1). [0, 1e+06]
-    pretrain_episodes: 5
+    pretrain_episodes: 10
     # H: planning horizon; at runtime, the current horizon. In stage 2, 0 ends imitation (stage 3). [0, 50]
     horizon: 5
     # E_rd: stage-2 episodes between horizon reductions by 1. [1, 1e+06]
-    reduce_every: 5
+    reduce_every: 3
     # E_mb: length of the imitation stage for algo=mbmf. [1, 1e+06]
     imitation_episodes: 10
     # E_p counted in env steps (0: count pretrain_episodes). Stage 1 ends at the first episode end at or after this many env steps; for early-terminating tasks, whose first episodes are a few steps long. [0, 1e+10]
