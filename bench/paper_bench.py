@@ -27,7 +27,8 @@ TASKS = {   # config, threshold for steps-to-threshold, budgets at which returns
     "pendulum": ("config/pendulum.yaml", -200.0, (3000, 10_000, 20_000)),
     "inverted_pendulum": ("config/inverted_pendulum.yaml", 950.0, (5000, 10_000, 20_000)),
     "half_cheetah": ("config/half_cheetah.yaml", 3500.0, (10_000, 25_000, 50_000)),
-    "hopper": ("config/hopper.yaml", 1000.0, (25_000, 50_000, 100_000)),
+    "hopper": ("config/hopper.yaml", 1000.0, (10_000, 20_000, 30_000, 100_000)),
+    "walker2d": ("config/walker2d.yaml", 1000.0, (10_000, 20_000, 30_000, 100_000)),
 }
 METHODS = {
     "gtmbmf": {"algo": "gtmbmf"},
