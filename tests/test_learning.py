@@ -18,3 +18,24 @@ def test_gtmbmf_improves_on_mujoco_pendulum(tmp_path):
     initial, best = evals[0], max(evals[1:])
     assert best > initial + 400, f"no clear improvement: initial {initial:.0f}, best {best:.0f}"
     assert (tmp_path / "curve.png").stat().st_size > 1000
+
+
+def test_resume_after_a_crash_past_the_checkpoint_keeps_each_episode_once(tmp_path):
+    """A run killed after logging an episode but before its next checkpoint re-runs that
+    episode on resume; episodes.csv and evals.csv must not hold it twice."""
+    over = {"total_steps": 400, "eval_every": 1, "eval_episodes": 1, "checkpoint_every": 2,
+            "random_steps": 100, "learning_starts": 64, "pretrain_episodes": 1, "horizon": 2,
+            "num_samples": 8, "updates_per_step": 1, "seed": 3}
+    Trainer(load_config("config/pendulum.yaml", over), tmp_path, quiet=True).train()
+    # the crash: episode 2 (0-based) and its eval were logged, the checkpoint after 4 was not
+    with (tmp_path / "episodes.csv").open("a") as f:
+        f.write("2,600,-1000.0,200,2,2,1.0,\n")
+    with (tmp_path / "evals.csv").open("a") as f:
+        f.write("3,600,-1000.0,0.0,2,2,\n")
+    Trainer(load_config("config/pendulum.yaml", {**over, "total_steps": 800, "resume": True}),
+            tmp_path, quiet=True).train()
+    episodes = [int(r["episode"]) for r in read_csv(tmp_path / "episodes.csv")]
+    evals = [int(r["episode"]) for r in read_csv(tmp_path / "evals.csv")]
+    assert episodes == [0, 1, 2, 3], episodes
+    assert evals == [0, 1, 2, 3, 4], evals
+    assert -1000.0 not in [float(r["return"]) for r in read_csv(tmp_path / "episodes.csv")]

@@ -82,7 +82,10 @@ class Trainer:
         elif prefill:
             from ..bags.replay import prefill_buffer
             prefill_buffer(self.agent.buffer, prefill)
-        self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS, keep)
+        # episodes.csv rows are 0-based episode indices (a checkpoint after E episodes holds
+        # rows 0..E-1); an evals.csv row is the episode count at which it was taken
+        self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS,
+                               None if keep is None else keep - 1)
         self.evals = CsvLog(self.out / "evals.csv", EVAL_FIELDS, keep)
         (self.out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
 
