@@ -4,9 +4,9 @@ Stage 1: model-free pre-training (E_p episodes); stage 2: model-based imitation 
 which drops by 1 every E_rd episodes; stage 3: model-free fine-tuning (H = 0).  E_p, E_rd and
 E_mb can instead be counted in env steps (``pretrain_steps`` etc.): on tasks that terminate
 early, the first episodes last a few steps, and an episode count would end imitation before the
-world model has seen any data.  Transitions still happen at episode ends, as in the paper.  Its state can be
-read, set from outside (ROS parameters) and saved; a change takes effect at the next update
-because the agent reads the schedule on every update.
+world model has seen any data.  Transitions still happen at episode ends, as in the paper.
+Its state can be read, set from outside (ROS parameters) and saved; a change takes effect at
+the next update because the agent reads the schedule on every update.
 """
 from __future__ import annotations
 
