@@ -46,7 +46,7 @@ ABLATIONS = {
 
 
 def matched_mbmf(config: str) -> dict:
-    """Mb-Mf imitates for as many episodes as GT-Mb-Mf does (H * E_rd), as in the paper."""
+    """Mb-Mf imitates as long as GT-Mb-Mf does (H * E_rd, episodes or steps), as in the paper."""
     from gtmbmf_ros.core.config import load_config
     sc = load_config(config).schedule
     if sc.reduce_every_steps:                    # a step-counted schedule: match it in steps
