@@ -17,8 +17,7 @@ def smoothed_action(actor_t: Actor, obs: torch.Tensor, noise: float) -> torch.Te
     if noise <= 0:
         return a
     eps = (torch.randn_like(a) * noise).clamp(-2.5 * noise, 2.5 * noise) * actor_t.scale
-    return torch.max(torch.min(a + eps, actor_t.bias + actor_t.scale),
-                     actor_t.bias - actor_t.scale)
+    return torch.clamp(a + eps, actor_t.bias - actor_t.scale, actor_t.bias + actor_t.scale)
 
 
 @torch.no_grad()

@@ -28,6 +28,15 @@ EPISODE_FIELDS = ["episode", "env_steps", "return", "length", "stage", "horizon"
 EVAL_FIELDS = ["episode", "env_steps", "eval_return", "eval_std", "stage", "horizon", "source"]
 
 
+def run_logs(out: Path, episodes_done: int | None) -> tuple[CsvLog, CsvLog]:
+    """episodes.csv and evals.csv, cut back to a checkpoint taken after ``episodes_done``
+    episodes (None: no resume). episodes.csv rows are 0-based episode indices (rows 0..E-1
+    belong to the checkpoint); an evals.csv row is the episode count at which it was taken."""
+    keep_ep = None if episodes_done is None else episodes_done - 1
+    return (CsvLog(out / "episodes.csv", EPISODE_FIELDS, keep_ep),
+            CsvLog(out / "evals.csv", EVAL_FIELDS, episodes_done))
+
+
 def env_spaces(env) -> tuple[int, int, np.ndarray, np.ndarray]:
     return (env.observation_space.shape[0], env.action_space.shape[0],
             env.action_space.low.astype(np.float32), env.action_space.high.astype(np.float32))
@@ -82,11 +91,7 @@ class Trainer:
         elif prefill:
             from ..bags.replay import prefill_buffer
             prefill_buffer(self.agent.buffer, prefill)
-        # episodes.csv rows are 0-based episode indices (a checkpoint after E episodes holds
-        # rows 0..E-1); an evals.csv row is the episode count at which it was taken
-        self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS,
-                               None if keep is None else keep - 1)
-        self.evals = CsvLog(self.out / "evals.csv", EVAL_FIELDS, keep)
+        self.episodes, self.evals = run_logs(self.out, keep)
         (self.out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
 
     def run_episode(self) -> tuple[float, int]:

@@ -26,10 +26,10 @@ from ..core.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..core.config import Config, field_specs, spec_by_name, to_dict
 from ..core.episodes import Episode, EpisodePlan
 from ..core.policy import actor_meta
-from ..core.results import CsvLog, plot_learning_curve
+from ..core.results import plot_learning_curve
 from ..core.schedule import STAGE_NAMES
 from ..core.seeding import seed_everything
-from ..core.trainer import EPISODE_FIELDS, EVAL_FIELDS, env_spaces
+from ..core.trainer import env_spaces, run_logs
 from ..envs import make_env
 from ..wire import DropCounter, WireError, encode_status, load_schema
 from .fairlock import FairRLock
@@ -108,11 +108,7 @@ class LearnerNode(Node):
                                      "learner_status"))
         self.sources = [self._make_source(ns) for ns in self.p["sources"]]
         keep = self._restore()
-        # episodes.csv rows are 0-based episode indices (a checkpoint after E episodes holds
-        # rows 0..E-1); an evals.csv row is the episode count at which it was taken
-        self.episodes = CsvLog(self.out / "episodes.csv", EPISODE_FIELDS,
-                               None if keep is None else keep - 1)
-        self.evals = CsvLog(self.out / "evals.csv", EVAL_FIELDS, keep)
+        self.episodes, self.evals = run_logs(self.out, keep)
         self.gate = ParamGate(self, {**config_checks(names), "stage": lambda v: None,
                                      **{p.name: p.check for p in LEARNER_PARAMS}},
                               self._validate, self._apply)
