@@ -112,7 +112,9 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     s = latest(probe, "sim_status", lambda s: s["resumed_train_episodes"] != "0", RECOVER_S,
                "the restarted sim's status")
     assert int(s["resumed_train_episodes"]) == cut["episode"] + 1
-    assert int(s["resumed_train_steps"]) == len(old)
+    # the transition in flight at the SIGKILL can reach the recorder and not the learner (the
+    # learner's count is the truth the sim resumes from); more than that one would be a bug
+    assert len(old) - 1 <= int(s["resumed_train_steps"]) <= len(old), (s, len(old))
     assert first_new["episode"] == cut["episode"] + 1 and first_new["step"] == 0
     assert np.allclose(first_new["obs"], reset_obs(first_new["episode"]))   # a fresh reset
     new_evals = [t for t in probe.messages("transition")[n_before:] if t["eval"]]
