@@ -1,7 +1,7 @@
 """Issue-5 peer comparison and speed figures against Stable-Baselines3 (bench-only dependency).
 
     .venv/bin/pip install stable-baselines3==2.9.2 torch==2.13.0   # pin torch: no CUDA pull
-    .venv/bin/python bench/sb3_compare.py --learn --seeds 3 --budget 20000
+    .venv/bin/python bench/sb3_compare.py --learn --seeds 3 --budget 20000 [--first-seed 1]
     .venv/bin/python bench/sb3_compare.py --speed
 
 --learn: SB3 TD3 / SAC / DDPG on our MuJoCo pendulum with rl-zoo's Pendulum hyperparameters,
@@ -23,6 +23,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median  # noqa: E402
+from final_eval import SEED_BASE  # noqa: E402
 
 from gtmbmf_ros.core.agent import Agent  # noqa: E402
 from gtmbmf_ros.core.config import load_config  # noqa: E402
@@ -54,7 +55,7 @@ def make_sb3(algo: str, seed: int, env, **over):
     return getattr(sb3, algo)("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **hp, **kw)
 
 
-def learn(seeds: int, budget: int, algos: list[str]) -> None:
+def learn(seeds: range, budget: int, algos: list[str], final_episodes: int = 100) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
 
     torch.set_num_threads(1)     # as our runs; 2 spinning intra-op threads on 2 shared cores
@@ -74,10 +75,16 @@ def learn(seeds: int, budget: int, algos: list[str]) -> None:
 
     for algo in algos:
         hits, at = [], {3000: [], 10_000: [], 20_000: []}
-        for seed in range(seeds):
+        for seed in seeds:
             torch.manual_seed(seed)
             cb = Eval(make_env(ENV, seed=seed + EVAL_SEED_OFFSET), seed)
-            make_sb3(algo, seed, make_env(ENV, seed=seed)).learn(budget, callback=cb)
+            model = make_sb3(algo, seed, make_env(ENV, seed=seed))
+            model.learn(budget, callback=cb)
+            if final_episodes:     # the same shared start states as bench/final_eval.py
+                mean, std = evaluate(lambda o: model.predict(o, deterministic=True)[0],
+                                     make_env(ENV, seed=SEED_BASE), final_episodes, SEED_BASE)
+                print(f"SB3 {algo} seed {seed} final policy on {final_episodes} shared starts: "
+                      f"{mean:.1f} +- {std / np.sqrt(final_episodes):.1f} (sem)", flush=True)
             hit = next((s for s, r in cb.rows if r >= -200), None)
             hits.append(hit if hit is not None else float("inf"))
             for b in at:
@@ -162,13 +169,17 @@ def main() -> None:
     ap.add_argument("--learn", action="store_true")
     ap.add_argument("--speed", action="store_true")
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--first-seed", type=int, default=0, help="run seeds first..first+seeds-1")
+    ap.add_argument("--final-episodes", type=int, default=100,
+                    help="final policy on this many shared starts (bench/final_eval.py's; 0: off)")
     ap.add_argument("--budget", type=int, default=20_000)
     ap.add_argument("--algos", default=",".join(ZOO), help="subset of " + ",".join(ZOO))
     args = ap.parse_args()
     if args.speed or not args.learn:
         speed()
     if args.learn:
-        learn(args.seeds, args.budget, args.algos.split(","))
+        learn(range(args.first_seed, args.first_seed + args.seeds), args.budget,
+              args.algos.split(","), args.final_episodes)
 
 
 if __name__ == "__main__":
