@@ -186,7 +186,7 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert sorted(int(r["length"]) for r in rows)[0] == len(broken)   # the broken one
     sim_out = ros_env.output(procs["sim"])
     assert "resuming the run there" in sim_out and "run complete" in sim_out
-    print(f"\nrecovery after SIGKILL (kill -> first new transition): "
+    print("\nrecovery after SIGKILL (kill -> first new transition): "
           + ", ".join(f"{k} {v:.1f} s" for k, v in recovery.items())
           + f"; broken episode kept {len(broken)} steps; learner kill lost "
           f"{restart - first} steps (run again); {len(rows)} episodes, "
