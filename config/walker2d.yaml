@@ -18,7 +18,7 @@
     # Soft target update rate for Q' and mu'. [0, 1]
     tau: 0.005
     # Actor learning rate (paper: 1e-4). [1e-07, 1]
-    actor_lr: 0.0001
+    actor_lr: 0.001
     # Critic learning rate (paper: 1e-3). [1e-07, 1]
     critic_lr: 0.001
     # Dynamics/reward model learning rate (paper: 1e-3). [1e-07, 1]
@@ -38,11 +38,11 @@
     # Gaussian action noise std, as a fraction of the half action range. [0, 10]
     exploration_noise: 0.1
     # Beyond the paper (TD3's clipped double Q): a second critic head; TD targets and the planner's terminal value use the smaller of the two, against Q over-estimation. (read-only at runtime)
-    twin_critic: false
+    twin_critic: true
     # Beyond the paper (TD3's target policy smoothing): Gaussian noise std on mu'(s') in the TD target, as a fraction of the half action range, clipped at 2.5 std (0: DDPG; TD3: 0.2). [0, 10]
-    target_noise: 0.0
+    target_noise: 0.2
     # Actor (DPG or imitation) and target updates once every this many critic updates (1: DDPG; TD3: 2). [1, 64]
-    policy_delay: 1
+    policy_delay: 2
     # MVE: imagined steps in the critic target (paper: 2 worked). [1, 50]
     mve_horizon: 2
     # --- planner ---

@@ -46,10 +46,13 @@ TASKS: dict[str, dict[str, Any]] = {
                "random_steps": 5000, "termination_head": True, "pretrain_episodes": 20,
                "reduce_every": 10, "plan_batch": 64, "eval_every": 10, "eval_episodes": 5,
                "model_hidden": [200, 200], "pretrain_steps": 10_000, "reduce_every_steps": 2000},
+    # TD3's critic and actor lr 1e-3 as on HalfCheetah: with the paper's DDPG settings every
+    # seed collapsed when imitation ended (31 vs 217 at 30k steps, 3 seeds: docs/results.md)
     "walker2d": {"env_id": "Walker2d-v5", "out_dir": "runs/walker2d", "total_steps": 100_000,
                  "random_steps": 5000, "termination_head": True, "pretrain_episodes": 20,
                  "reduce_every": 10, "plan_batch": 64, "eval_every": 10, "eval_episodes": 5,
-                 "model_hidden": [200, 200], "pretrain_steps": 10_000, "reduce_every_steps": 2000},
+                 "model_hidden": [200, 200], "pretrain_steps": 10_000, "reduce_every_steps": 2000,
+                 "actor_lr": 1e-3, "twin_critic": True, "target_noise": 0.2, "policy_delay": 2},
 }
 
 NODE_BLOCKS = """
