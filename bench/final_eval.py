@@ -25,13 +25,13 @@ from gtmbmf_ros.core.agent import Agent
 from gtmbmf_ros.core.checkpoint import load_checkpoint
 from gtmbmf_ros.core.config import from_dict
 from gtmbmf_ros.core.seeding import seed_everything
-from gtmbmf_ros.core.trainer import env_spaces
+from gtmbmf_ros.core.trainer import env_spaces, episode_returns
 from gtmbmf_ros.envs import make_env
 
 SEED_BASE = 50_000_000
 
 
-def episode_returns(run: Path, episodes: int, seed_base: int) -> tuple[int, np.ndarray]:
+def run_returns(run: Path, episodes: int, seed_base: int) -> tuple[int, np.ndarray]:
     """Env steps trained and the per-episode returns of the run's deterministic policy."""
     payload = load_checkpoint(run / "checkpoint.pt")
     cfg = from_dict(payload["config"])
@@ -39,16 +39,13 @@ def episode_returns(run: Path, episodes: int, seed_base: int) -> tuple[int, np.n
     env = make_env(cfg.trainer.env_id, seed=seed_base)
     agent = Agent(*env_spaces(env), cfg, seed=cfg.trainer.seed)
     agent.load_state_dict(payload["agent"])
-    returns = []
-    for i in range(episodes):
-        obs, _ = env.reset(seed=seed_base + i)
-        done, total = False, 0.0
-        while not done:
-            obs, r, term, trunc, _ = env.step(agent.act(obs, explore=False))
-            total += float(r)
-            done = term or trunc
-        returns.append(total)
+    returns = episode_returns(lambda o: agent.act(o, explore=False), env, episodes, seed_base)
     return int(payload["progress"]["env_steps"]), np.asarray(returns)
+
+
+def sem(returns: np.ndarray) -> float:
+    """Standard error of the mean return (0 for a single episode)."""
+    return float(returns.std(ddof=1) / math.sqrt(len(returns))) if len(returns) > 1 else 0.0
 
 
 def main() -> None:
@@ -64,12 +61,12 @@ def main() -> None:
             print(f"{run}: no checkpoint.pt, skipped", file=sys.stderr)
             continue
         algo = yaml.safe_load((run / "config.yaml").read_text())["schedule"]["algo"]
-        steps, rets = episode_returns(run, args.episodes, args.seed_base)
-        sem = float(rets.std(ddof=1) / math.sqrt(len(rets))) if len(rets) > 1 else 0.0
+        steps, rets = run_returns(run, args.episodes, args.seed_base)
+        err = sem(rets)
         rows.append({"run": str(run), "algo": algo, "env_steps": steps, "episodes": len(rets),
-                     "mean": round(float(rets.mean()), 1), "sem": round(sem, 1),
+                     "mean": round(float(rets.mean()), 1), "sem": round(err, 1),
                      "min": round(float(rets.min()), 1), "max": round(float(rets.max()), 1)})
-        print(f"{run}  {algo:7s} @ {steps:>7d} steps: {rets.mean():8.1f} +- {sem:.1f} "
+        print(f"{run}  {algo:7s} @ {steps:>7d} steps: {rets.mean():8.1f} +- {err:.1f} "
               f"(sem, {len(rets)} episodes; min {rets.min():.0f}, max {rets.max():.0f})", flush=True)
     if not rows:
         sys.exit("no run with a checkpoint")

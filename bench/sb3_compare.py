@@ -23,12 +23,12 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median  # noqa: E402
-from final_eval import SEED_BASE  # noqa: E402
+from final_eval import SEED_BASE, sem  # noqa: E402
 
 from gtmbmf_ros.core.agent import Agent  # noqa: E402
 from gtmbmf_ros.core.config import load_config  # noqa: E402
 from gtmbmf_ros.core.episodes import EVAL_SEED_OFFSET  # noqa: E402
-from gtmbmf_ros.core.trainer import env_spaces, evaluate  # noqa: E402
+from gtmbmf_ros.core.trainer import env_spaces, episode_returns, evaluate  # noqa: E402
 from gtmbmf_ros.envs import make_env  # noqa: E402
 
 ENV = "gtmbmf/MujocoPendulum-v0"
@@ -81,10 +81,11 @@ def learn(seeds: range, budget: int, algos: list[str], final_episodes: int = 100
             model = make_sb3(algo, seed, make_env(ENV, seed=seed))
             model.learn(budget, callback=cb)
             if final_episodes:     # the same shared start states as bench/final_eval.py
-                mean, std = evaluate(lambda o: model.predict(o, deterministic=True)[0],
-                                     make_env(ENV, seed=SEED_BASE), final_episodes, SEED_BASE)
+                rets = np.asarray(episode_returns(
+                    lambda o: model.predict(o, deterministic=True)[0],
+                    make_env(ENV, seed=SEED_BASE), final_episodes, SEED_BASE))
                 print(f"SB3 {algo} seed {seed} final policy on {final_episodes} shared starts: "
-                      f"{mean:.1f} +- {std / np.sqrt(final_episodes):.1f} (sem)", flush=True)
+                      f"{rets.mean():.1f} +- {sem(rets):.1f} (sem)", flush=True)
             hit = next((s for s, r in cb.rows if r >= -200), None)
             hits.append(hit if hit is not None else float("inf"))
             for b in at:

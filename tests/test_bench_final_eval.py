@@ -11,7 +11,7 @@ from gtmbmf_ros.core.results import read_csv
 from gtmbmf_ros.core.trainer import Trainer
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-from final_eval import episode_returns  # noqa: E402
+from final_eval import run_returns  # noqa: E402
 
 
 def test_final_eval_reproduces_the_runs_last_evaluation(tmp_path):
@@ -24,7 +24,7 @@ def test_final_eval_reproduces_the_runs_last_evaluation(tmp_path):
     digest = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     last = read_csv(tmp_path / "evals.csv")[-1]
     # the trainer's own eval resets (seed + offset + i): same policy, same starts, same returns
-    steps, rets = episode_returns(tmp_path, 2, seed + EVAL_SEED_OFFSET)
+    steps, rets = run_returns(tmp_path, 2, seed + EVAL_SEED_OFFSET)
     assert steps == int(last["env_steps"]) == 400
     assert rets.mean() == pytest.approx(float(last["eval_return"]), abs=1e-6)
     assert hashlib.sha256(ckpt.read_bytes()).hexdigest() == digest

@@ -42,9 +42,9 @@ def env_spaces(env) -> tuple[int, int, np.ndarray, np.ndarray]:
             env.action_space.low.astype(np.float32), env.action_space.high.astype(np.float32))
 
 
-def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int,
-             seed: int) -> tuple[float, float]:
-    """Mean and std of deterministic returns over ``episodes`` seeded resets."""
+def episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int,
+                    seed: int) -> list[float]:
+    """Returns of ``episodes`` episodes of ``policy``, reset with seeds ``seed + i``."""
     returns = []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
@@ -54,6 +54,13 @@ def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int,
             total += float(r)
             done = term or trunc
         returns.append(total)
+    return returns
+
+
+def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int,
+             seed: int) -> tuple[float, float]:
+    """Mean and std of deterministic returns over ``episodes`` seeded resets."""
+    returns = episode_returns(policy, env, episodes, seed)
     return float(np.mean(returns)), float(np.std(returns))
 
 
