@@ -95,9 +95,9 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     cut = mid_episode(probe, 1, "training episode 1 under way")
     sigkill(procs["sim"])
     killed_at = time.monotonic()
-    n_before = len(probe.messages("transition"))
+    time.sleep(1.0)      # what the dead sim had already sent may still be arriving; count it
+    n_before = len(probe.messages("transition"))     # as old: the new sim starts after this
     last_old = probe.messages("transition")[-1]
-    time.sleep(1.0)
     procs["sim"] = ros_env.spawn_node("gtmbmf_ros.nodes.sim", args)
     first_new = probe.wait_for(
         lambda: next((t for t in probe.messages("transition")[n_before:] if not t["eval"]),
@@ -127,8 +127,8 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     cut2 = mid_episode(probe, first_new["episode"], "a training episode of the new sim")
     sigkill(procs["policy"])
     killed_at = time.monotonic()
-    n_before = len(probe.messages("transition"))
     time.sleep(1.0)
+    n_before = len(probe.messages("transition"))     # in-flight ones included, as above
     procs["policy"] = ros_env.spawn_node("gtmbmf_ros.nodes.policy", args)
     probe.wait_for(lambda: len(probe.messages("transition")) > n_before + 5, RECOVER_S,
                    "the loop to go on with the restarted policy")
