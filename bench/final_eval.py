@@ -2,13 +2,14 @@
 
     .venv/bin/python bench/final_eval.py --episodes 100 runs/ext20k/*_s*
 
-The training-time eval (10 episodes from ``seed + 1e6 + i``) uses different start states for
-each seed, so part of the spread between seeds is which states a seed was given: on the
-pendulum, a start hanging still at the bottom costs about -380 and one near the top about -2.
+The training-time eval (10 episodes from reset seeds ``seed + 1e6 + i``) gives seeds overlapping
+but not equal sets of start states, so part of the spread between seeds is which states a seed
+was given: on the pendulum, a start hanging still at the bottom costs about -380 and one near
+the top about -2.
 This script loads each run's ``checkpoint.pt`` (read-only) and runs ``--episodes``
 deterministic episodes from the same resets for every run (seeds ``--seed-base + i``, far from
 the training and training-eval seeds), printing the mean and its standard error, and writing
-``final_eval.csv`` next to the runs' common parent unless ``--csv`` says otherwise.
+``final_eval.csv`` in the first run's parent folder unless ``--csv`` says otherwise.
 """
 from __future__ import annotations
 
@@ -19,7 +20,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from gtmbmf_ros.core.agent import Agent
 from gtmbmf_ros.core.checkpoint import load_checkpoint
@@ -31,8 +31,8 @@ from gtmbmf_ros.envs import make_env
 SEED_BASE = 50_000_000
 
 
-def run_returns(run: Path, episodes: int, seed_base: int) -> tuple[int, np.ndarray]:
-    """Env steps trained and the per-episode returns of the run's deterministic policy."""
+def run_returns(run: Path, episodes: int, seed_base: int) -> tuple[str, int, np.ndarray]:
+    """The run's algo, env steps trained and per-episode returns of its deterministic policy."""
     payload = load_checkpoint(run / "checkpoint.pt")
     cfg = from_dict(payload["config"])
     seed_everything(cfg.trainer.seed, 1)
@@ -40,7 +40,7 @@ def run_returns(run: Path, episodes: int, seed_base: int) -> tuple[int, np.ndarr
     agent = Agent(*env_spaces(env), cfg, seed=cfg.trainer.seed)
     agent.load_state_dict(payload["agent"])
     returns = episode_returns(lambda o: agent.act(o, explore=False), env, episodes, seed_base)
-    return int(payload["progress"]["env_steps"]), np.asarray(returns)
+    return cfg.schedule.algo, int(payload["progress"]["env_steps"]), np.asarray(returns)
 
 
 def sem(returns: np.ndarray) -> float:
@@ -60,8 +60,7 @@ def main() -> None:
         if not (run / "checkpoint.pt").exists():
             print(f"{run}: no checkpoint.pt, skipped", file=sys.stderr)
             continue
-        algo = yaml.safe_load((run / "config.yaml").read_text())["schedule"]["algo"]
-        steps, rets = run_returns(run, args.episodes, args.seed_base)
+        algo, steps, rets = run_returns(run, args.episodes, args.seed_base)
         err = sem(rets)
         rows.append({"run": str(run), "algo": algo, "env_steps": steps, "episodes": len(rets),
                      "mean": round(float(rets.mean()), 1), "sem": round(err, 1),

@@ -24,7 +24,8 @@ def test_final_eval_reproduces_the_runs_last_evaluation(tmp_path):
     digest = hashlib.sha256(ckpt.read_bytes()).hexdigest()
     last = read_csv(tmp_path / "evals.csv")[-1]
     # the trainer's own eval resets (seed + offset + i): same policy, same starts, same returns
-    steps, rets = run_returns(tmp_path, 2, seed + EVAL_SEED_OFFSET)
+    algo, steps, rets = run_returns(tmp_path, 2, seed + EVAL_SEED_OFFSET)
+    assert algo == "gtmbmf"
     assert steps == int(last["env_steps"]) == 400
     assert rets.mean() == pytest.approx(float(last["eval_return"]), abs=1e-6)
     assert hashlib.sha256(ckpt.read_bytes()).hexdigest() == digest
