@@ -84,6 +84,8 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
     planted = out / ".checkpoint.pt.planted.tmp"
 
     def start():
+        time.sleep(1.0)    # what a killed learner had already sent may still be arriving:
+        #                    clear it, so that ready() sees the new learner's first messages
         before = link.matched_total()
         clear(probe, "learner_status", "learner_progress", "actor_weights")
         p = ros_env.spawn_node("gtmbmf_ros.nodes.learner",
