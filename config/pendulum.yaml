@@ -47,7 +47,7 @@
     mve_horizon: 2
     # --- planner ---
     # K: action sequences sampled per start state (paper: 20). [1, 100000]
-    num_samples: 64
+    num_samples: 128
     # Add gamma^H Q'(s_H, mu'(s_H)) to each score (off: the paper's original Mb-Mf planner).
     terminal_value: true
     # Beyond the paper: one of the K sequences is the target actor's own rollout, so a label is never worse than mu' under the model.

@@ -8,9 +8,11 @@ from gtmbmf_ros.core.trainer import Trainer
 
 @pytest.mark.learning
 def test_gtmbmf_improves_on_mujoco_pendulum(tmp_path):
+    # K 64 instead of the shipped 128: half the planner's CPU time in the suite; this test
+    # asks for a clear improvement, not for the shipped config's speed (docs/results.md)
     cfg = load_config("config/pendulum.yaml", {"total_steps": 3000, "eval_every": 3,
                                                 "eval_episodes": 5, "checkpoint_every": 0,
-                                                "seed": 1})
+                                                "seed": 1, "num_samples": 64})
     Trainer(cfg, tmp_path, quiet=True).train()
     evals = [float(r["eval_return"]) for r in read_csv(tmp_path / "evals.csv")]
     stages = {r["stage"] for r in read_csv(tmp_path / "episodes.csv")}

@@ -21,10 +21,11 @@ TASKS: dict[str, dict[str, Any]] = {
     # Tuned for sample efficiency (issue 2; bench/core_bench.py): UTD 4 and actor_lr 1e-3 for
     # every algo (DDPG gets the same), a longer first horizon decayed every episode, and the
     # planner's K split between perturbations of mu and uniform sequences (plan_sampling).
+    # K 128: median steps to -200 800 vs 1,200 at K 64 (DDPG 1,600; 5 seeds, docs/results.md).
     "pendulum": {"env_id": "gtmbmf/MujocoPendulum-v0", "out_dir": "runs/pendulum",
                  "total_steps": 4_000, "random_steps": 400, "pretrain_episodes": 2,
                  "actor_lr": 1e-3, "updates_per_step": 4,
-                 "horizon": 10, "reduce_every": 1, "num_samples": 64, "plan_batch": 64,
+                 "horizon": 10, "reduce_every": 1, "num_samples": 128, "plan_batch": 64,
                  "plan_sampling": "mixed", "plan_noise": 0.3,
                  # make run stays a few minutes; the benches evaluate every episode x 10
                  "eval_every": 2, "eval_episodes": 5},
