@@ -153,7 +153,8 @@ def speed() -> None:
           f"ratio {ours / theirs:.2f} (target >= 1.2)")
     for label, over in (("paper defaults", {"num_samples": 20, "horizon": 5,
                                             "plan_sampling": "uniform"}),
-                        ("shipped pendulum config", {})):
+                        ("shipped pendulum config", {}),
+                        ("pendulum config at K 64 (shipped in sessions 1-4)", {"num_samples": 64})):
         gt = load_config("config/pendulum.yaml", over)
         imit, dpg = update_cost(gt, 2), update_cost(gt, 3)
         print(f"one imitation update, {label} (K={gt.planner.num_samples}, "
