@@ -78,6 +78,18 @@ def q(xs: list[float]) -> str:
     return f"{quantile(a, 0.5):.0f} [{quantile(a, 0.25):.0f}, {quantile(a, 0.75):.0f}]"
 
 
+def on_common_steps(curves: list[list[dict]]) -> tuple[np.ndarray, np.ndarray]:
+    """Every seed's eval returns at the same env steps: the union of their eval steps up to
+    the shortest run's last, each curve linearly interpolated there. Why: on early-terminating
+    tasks the k-th evaluation of two seeds falls at different env steps (equal-length
+    episodes give identical steps, where this changes nothing)."""
+    steps = [np.array([int(r["env_steps"]) for r in c]) for c in curves]
+    vals = [np.array([float(r["eval_return"]) for r in c]) for c in curves]
+    end = min(s[-1] for s in steps)
+    x = np.unique(np.concatenate([s[s <= end] for s in steps]))
+    return x, np.array([np.interp(x, s, v) for s, v in zip(steps, vals)])
+
+
 def plot(task: str, runs: dict[str, list[Path]], png: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
@@ -86,11 +98,9 @@ def plot(task: str, runs: dict[str, list[Path]], png: Path) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, dirs in runs.items():
         curves = [read_csv(d / "evals.csv") for d in dirs]
-        n = min(len(c) for c in curves)
-        if n == 0:
+        if min(len(c) for c in curves) == 0:
             continue
-        x = np.array([int(r["env_steps"]) for r in curves[0][:n]])
-        y = np.array([[float(r["eval_return"]) for r in c[:n]] for c in curves])
+        x, y = on_common_steps(curves)
         line, = ax.plot(x, y.mean(0), label=name)
         ax.fill_between(x, y.min(0), y.max(0), color=line.get_color(), alpha=0.15)
         imit = [int(r["env_steps"]) for r in read_csv(dirs[0] / "episodes.csv")
