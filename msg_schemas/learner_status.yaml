@@ -27,4 +27,4 @@ keys:
   - {key: lost, units: count, doc: transitions missing (gaps in seq)}
   - {key: broken_episodes, units: count, doc: episodes closed because the stream moved on (sim restart / reset)}
   - {key: refused_params, units: count, doc: parameter changes refused}
-  - {key: "dropped/<topic>/<cause>", units: count, doc: messages rejected by the codec, see DropCounter}
+  - {key: "dropped/<topic>/<cause>", units: count, doc: "messages rejected by the codec, see DropCounter"}

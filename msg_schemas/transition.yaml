@@ -12,7 +12,7 @@ doc: >
 segments:
   - {label: seq, size: 1, units: count, doc: sim seq of the observation `obs` (same counter as `observation`).,
      validation: {integer: true, min: 0, max: 9007199254740992}}
-  - {label: episode, size: 1, units: count, doc: Episode index, 0-based.,
+  - {label: episode, size: 1, units: count, doc: "Episode index, 0-based.",
      validation: {integer: true, min: 0, max: 9007199254740992}}
   - {label: step, size: 1, units: count, doc: Step index of `obs` in the episode.,
      validation: {integer: true, min: 0, max: 9007199254740992}}

@@ -2,14 +2,17 @@
 from __future__ import annotations
 
 import array
+import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+import yaml
 
-from gtmbmf_ros.wire import (CAUSES, DropCounter, WireError, decode_status, decode_weights,
-                             encode_status, encode_weights, load_schema, schema_names)
+from gtmbmf_ros.wire import (CAUSES, DropCounter, QosSpec, SchemaError, WireError, decode_status,
+                             decode_weights, encode_status, encode_weights, load_schema,
+                             read_schema, schema_dir, schema_names)
 
 DIMS = {"obs_dim": 3, "act_dim": 1}
 ALL = ["actor_weights", "clock", "command", "episode", "joint_states", "learner_progress",
@@ -101,6 +104,143 @@ def test_qos_profile():
     assert q.history == HistoryPolicy.KEEP_LAST and q.depth == 1
     assert load_schema("transition").qos_profile().depth == 1000
     assert load_schema("sim_reset").qos_profile() is not None
+
+
+def test_qos_translations():
+    pytest.importorskip("rclpy.qos")
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+    from rosbags.interfaces import QosDurability, QosHistory, QosReliability, QosTime
+
+    from gtmbmf_ros.wire.qos import rosbags_qos_from_rclpy
+
+    spec = load_schema("transition").qos_spec
+    assert spec == QosSpec("reliable", "volatile", "keep_last", 1000)
+    assert load_schema("actor_weights").qos_spec.latched and not spec.latched
+    assert load_schema("sim_reset").qos_spec is None
+    assert spec.deeper(100) == spec and spec.deeper(5000).depth == 5000
+    p = QosSpec("best_effort", "transient_local", "keep_all", 3).to_rclpy()
+    assert (p.reliability, p.durability, p.history, p.depth) == (
+        ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.TRANSIENT_LOCAL, HistoryPolicy.KEEP_ALL, 3)
+    b = load_schema("actor_weights").qos_spec.to_rosbags()
+    assert (b.reliability, b.durability, b.history, b.depth) == (
+        QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, QosHistory.KEEP_LAST, 1)
+    assert b.deadline == b.lifespan == QosTime(9223372036, 854775807)   # rosbag2's "infinite"
+    # what the graph reports for a publisher -> what a bag records as offered
+    g = rosbags_qos_from_rclpy(load_schema("actor_weights").qos_profile())
+    assert (g.reliability, g.durability, g.history, g.depth) == (
+        QosReliability.RELIABLE, QosDurability.TRANSIENT_LOCAL, QosHistory.KEEP_LAST, 1)
+    for bad in ({"reliability": "reliabel"}, {"durability": "latched"}, {"depth": 0},
+                {"depth": "10"}, {"history": "keep_first"}, {"depht": 10}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            QosSpec.from_dict(bad)
+    with pytest.raises(ValueError, match="missing key 'durability'"):
+        QosSpec.from_dict({"reliability": "reliable"}, required=("reliability", "durability"))
+
+
+# ----------------------------------------------------------------------------- strict files
+def _raw(name):
+    return yaml.safe_load((schema_dir() / f"{name}.yaml").read_text())
+
+
+def _seg(raw, label):
+    return next(s for s in raw["segments"] if s["label"] == label)
+
+
+# (schema, mutation of its parsed YAML, the key path the error must name)
+BAD_SCHEMAS = [
+    # unknown keys, at every level the loader reads
+    ("transition", lambda r: _seg(r, "obs")["validation"].update(finit=True),
+     "segments[3].validation.finit"),
+    ("transition", lambda r: r.update(topc="transition"), "topc"),
+    ("transition", lambda r: r["qos"].update(depht=5), "qos.depht"),
+    ("transition", lambda r: _seg(r, "seq").update(unit="count"), "segments[0].unit"),
+    ("actor_weights", lambda r: r["limits"].update(max_totl=5), "limits.max_totl"),
+    ("learner_status", lambda r: r["keys"][0].update(dco="x"), "keys[0].dco"),
+    ("sim_reset", lambda r: r.update(subscribers=["learner"]), "subscribers"),  # topic key
+    # known keys with a wrong type or value
+    ("transition", lambda r: _seg(r, "obs")["validation"].update(finite="yes"),
+     "segments[3].validation.finite"),
+    ("transition", lambda r: _seg(r, "seq")["validation"].update(min=True),
+     "segments[0].validation.min"),
+    ("transition", lambda r: _seg(r, "terminated")["validation"].update(one_of=[0, "1"]),
+     "segments[7].validation.one_of"),
+    ("transition", lambda r: _seg(r, "seq")["validation"].update(min=5, max=1),
+     "segments[0].validation"),
+    ("transition", lambda r: _seg(r, "seq").update(size=1.5), "segments[0].size"),
+    ("transition", lambda r: _seg(r, "episode").update(label="seq"), "segments[1].label"),
+    ("transition", lambda r: _seg(r, "obs").update(validation=["finite"]),
+     "segments[3].validation"),
+    ("transition", lambda r: r.update(segments={"label": "seq"}), "segments"),
+    ("transition", lambda r: r["qos"].update(depth="1000"), "qos.depth"),
+    ("transition", lambda r: r["qos"].update(reliability="reliabel"), "qos.reliability"),
+    ("transition", lambda r: r["qos"].pop("durability"), "qos.durability"),
+    ("transition", lambda r: r.update(subscribers="learner"), "subscribers"),
+    ("transition", lambda r: r.update(codec="json"), "codec"),
+    ("transition", lambda r: r.update(type="std_msgs/Float64MultiArray"), "type"),
+    ("transition", lambda r: r.pop("type"), "type"),
+    ("command", lambda r: r.update(plain_fallback="actoin"), "plain_fallback"),
+    ("sim_reset", lambda r: r.update(qos={"reliability": "reliable"}), "qos"),
+]
+
+
+@pytest.mark.parametrize("name,mutate,key", BAD_SCHEMAS,
+                         ids=[f"{n}:{k}" for n, _, k in BAD_SCHEMAS])
+def test_schema_file_errors_name_the_file_and_the_key(tmp_path, name, mutate, key):
+    raw = _raw(name)
+    read_schema(_dump(tmp_path, name, raw))          # the unmodified file is fine
+    mutate(raw)
+    path = _dump(tmp_path, name, raw)
+    with pytest.raises(SchemaError) as e:
+        read_schema(path)
+    assert (e.value.file, e.value.key) == (str(path), key), str(e.value)
+    assert str(e.value).startswith(f"{path}: {key}: "), str(e.value)
+
+
+def _dump(tmp_path, name, raw):
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
+
+
+@pytest.fixture
+def schema_copy(tmp_path, monkeypatch):
+    """A copy of msg_schemas that load_schema reads (cache cleared around the test)."""
+    d = tmp_path / "msg_schemas"
+    shutil.copytree(schema_dir(), d)
+    monkeypatch.setenv("GTMBMF_MSG_SCHEMAS", str(d))
+    load_schema.cache_clear()
+    yield d
+    load_schema.cache_clear()
+
+
+@pytest.mark.parametrize("old,new,key", [
+    # the typo of the issue, as a user would make it
+    ("{label: obs, size: obs_dim, units: env-defined, doc: Observation s before the step., "
+     "validation: {finite: true}}",
+     "{label: obs, size: obs_dim, units: env-defined, doc: Observation s before the step., "
+     "validation: {finit: true}}", "segments[3].validation.finit"),
+    # an unquoted comma in a flow mapping starts a new key (found in two shipped files)
+    ('doc: "Episode index, 0-based."', "doc: Episode index, 0-based.", "segments[1].0-based."),
+])
+def test_load_schema_refuses_a_typo(schema_copy, old, new, key):
+    path = schema_copy / "transition.yaml"
+    text = path.read_text()
+    assert text.count(old) == 1
+    path.write_text(text.replace(old, new))
+    with pytest.raises(SchemaError) as e:
+        load_schema("transition")
+    assert e.value.file == str(path) and e.value.key == key
+    assert str(path) in str(e.value) and key in str(e.value)
+    assert load_schema("observation").labels[0] == "seq"     # the other files still load
+
+
+def test_load_schema_refuses_a_duplicate_key(schema_copy):
+    path = schema_copy / "transition.yaml"
+    text = path.read_text()
+    path.write_text(text.replace("validation: {finite: true}}",
+                                 "validation: {finite: true, finite: false}}", 1))
+    with pytest.raises(SchemaError, match=r"transition\.yaml.*duplicate key 'finite'"):
+        load_schema("transition")
 
 
 # ----------------------------------------------------------------------------- round trips

@@ -1,4 +1,4 @@
-"""WireError: the single exception of the wire codec."""
+"""WireError: the single exception of the wire codec; SchemaError: a bad msg_schemas file."""
 
 CAUSES = ("type", "layout", "size", "too_large", "nonfinite", "integer", "range",
           "shape", "missing")
@@ -15,3 +15,17 @@ class WireError(ValueError):
         self.cause = cause
         self.detail = detail
         super().__init__(f"{cause}: {detail}" if detail else cause)
+
+
+class SchemaError(ValueError):
+    """A msg_schemas file breaks the schema format (unknown key, wrong type, bad value).
+
+    ``file`` is the file, ``key`` the dotted path of the offending key (e.g.
+    ``segments[3].validation.finit``); the message names both.
+    """
+
+    def __init__(self, file: str, key: str, problem: str):
+        self.file = file
+        self.key = key
+        self.problem = problem
+        super().__init__(f"{file}: {key}: {problem}" if key else f"{file}: {problem}")

@@ -1,8 +1,9 @@
 """msg_schemas loader and Float64MultiArray codec.
 
-No rclpy import at module level (and none at all except ``rclpy.qos`` inside
-``TopicSchema.qos_profile``); message classes (std_msgs, ...) are imported lazily
-inside functions so this module imports on a machine without ROS.
+No rclpy import at module level (and none at all except ``rclpy.qos``, via
+``wire.qos``, inside ``TopicSchema.qos_profile``); message classes (std_msgs, ...) are
+imported lazily inside functions so this module imports on a machine without ROS. Schema
+files are checked strictly when loaded (``wire.schema_check``).
 
 Layout convention (see msg_schemas/README.md): one ``layout.dim`` per segment,
 ``label`` = segment label, ``size`` = segment length, ``stride`` = remaining
@@ -29,9 +30,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
 
 from .errors import WireError
+from .qos import QosSpec
+from .schema_check import check_schema, parse_schema_file
 
 MAX_EXACT_INT = 2 ** 53
 _F64 = np.float64
@@ -142,15 +144,19 @@ class _Plan:
 
 
 class TopicSchema:
-    """One msg_schemas/<name>.yaml."""
+    """One msg_schemas/<name>.yaml (checked by ``schema_check.check_schema``: SchemaError
+    naming ``source`` and the key if it breaks the format)."""
 
-    def __init__(self, name: str, raw: dict):
+    def __init__(self, name: str, raw: dict, source: str | None = None):
+        check_schema(raw, source or name)
         self.name = name
         self.raw = raw
         self.is_service = "service" in raw
         self.topic: str = raw.get("service") if self.is_service else raw["topic"]
         self.type: str = raw["type"]
-        self.qos: Any = raw.get("qos")
+        self.qos: Any = raw.get("qos")          # the mapping as written; "services_default"
+        self.qos_spec: QosSpec | None = (QosSpec.from_dict(self.qos)
+                                         if isinstance(self.qos, dict) else None)
         self.publisher = raw.get("publisher", raw.get("server"))
         self.subscribers = tuple(raw.get("subscribers", raw.get("clients", ())) or ())
         self.units = raw.get("units")
@@ -189,22 +195,12 @@ class TopicSchema:
     def qos_profile(self):
         """rclpy QoSProfile built from `qos` (lazy ``rclpy.qos`` import, cached)."""
         if self._qos is None:
-            from rclpy import qos as q
+            if self.qos_spec is None:
+                from rclpy import qos as q
 
-            if self.qos in (None, "services_default"):
                 self._qos = q.qos_profile_services_default
             else:
-                c = self.qos
-                hist = {"keep_last": q.HistoryPolicy.KEEP_LAST,
-                        "keep_all": q.HistoryPolicy.KEEP_ALL}[c.get("history", "keep_last")]
-                self._qos = q.QoSProfile(
-                    history=hist,
-                    depth=int(c.get("depth", 10)),
-                    reliability={"reliable": q.ReliabilityPolicy.RELIABLE,
-                                 "best_effort": q.ReliabilityPolicy.BEST_EFFORT}[c["reliability"]],
-                    durability={"volatile": q.DurabilityPolicy.VOLATILE,
-                                "transient_local": q.DurabilityPolicy.TRANSIENT_LOCAL}[c["durability"]],
-                )
+                self._qos = self.qos_spec.to_rclpy()
         return self._qos
 
     # -- plans -----------------------------------------------------------------
@@ -400,9 +396,13 @@ def load_schema(name: str) -> TopicSchema:
     path = schema_dir() / f"{stem}.yaml"
     if not path.is_file():
         raise FileNotFoundError(f"no schema {name!r} at {path}")
-    with open(path) as f:
-        raw = yaml.safe_load(f)
-    return TopicSchema(stem, raw)
+    return read_schema(path)
+
+
+def read_schema(path: str | Path) -> TopicSchema:
+    """One schema file -> TopicSchema (not cached); SchemaError if it breaks the format."""
+    path = Path(path)
+    return TopicSchema(path.stem, parse_schema_file(path), source=str(path))
 
 
 def schema_names() -> list[str]:
