@@ -100,7 +100,7 @@ def cmd_plot(args) -> int:
 
 def cmd_recover(args) -> int:
     from .bags.reader import bag_info, find_bags
-    from .bags.writer import recover
+    from .bags.recovery import recover
 
     todo = [b for b in find_bags(args.dir) if not bag_info(b).readable]
     if not todo:

@@ -3,7 +3,8 @@
 ``episodes()`` gives the values a sim would publish; ``events()`` the per-step publish
 order (observation, command, /clock, transition, reward, joint_states, next observation,
 ..., episode summary), shared by the live publisher process (tests/bag_pub.py) and the
-offline RunRecorder tests, which encode them as CDR with gtmbmf_ros.bags.writer.f64ma_cdr.
+offline RunRecorder tests, which encode them as CDR with :func:`encode_cdr` (rosbags, no
+rclpy; :func:`f64ma_cdr` also builds malformed Float64MultiArray payloads).
 """
 from __future__ import annotations
 
@@ -96,10 +97,39 @@ def topic_of(key: str, ns: str = "") -> str:
     return "/clock" if key == "clock" else f"{ns}/{key}"
 
 
+def serialize(obj, msgtype: str) -> bytes:
+    """rosbags message object -> CDR bytes (little endian, as rmw publishes)."""
+    from gtmbmf_ros.bags import typestore
+
+    return bytes(typestore().serialize_cdr(obj, msgtype))
+
+
+def f64ma_cdr(labels_sizes: list[tuple[str, int]], data, strides: list[int] | None = None,
+              data_offset: int = 0) -> bytes:
+    """A Float64MultiArray CDR payload without rclpy: msg_schemas layout convention (one
+    dim per segment, stride = remaining length) unless ``strides`` is given."""
+    from gtmbmf_ros.bags import typestore
+
+    ts = typestore()
+    Dim = ts.types["std_msgs/msg/MultiArrayDimension"]
+    Layout = ts.types["std_msgs/msg/MultiArrayLayout"]
+    data = np.asarray(data, np.float64).reshape(-1)
+    if strides is None:
+        total = sum(n for _, n in labels_sizes)
+        strides, rem = [], total
+        for _, n in labels_sizes:
+            strides.append(rem)
+            rem -= n
+    dims = [Dim(label=lab, size=int(n), stride=int(s))
+            for (lab, n), s in zip(labels_sizes, strides)]
+    msg = ts.types["std_msgs/msg/Float64MultiArray"](
+        layout=Layout(dim=dims, data_offset=data_offset), data=data)
+    return serialize(msg, "std_msgs/msg/Float64MultiArray")
+
+
 def encode_cdr(key: str, values: dict) -> bytes:
     """The CDR bytes rclpy would publish for one event (built with rosbags, no rclpy)."""
     from gtmbmf_ros.bags import typestore
-    from gtmbmf_ros.bags.writer import f64ma_cdr, serialize
     from gtmbmf_ros.wire import load_schema
 
     ts = typestore()

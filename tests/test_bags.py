@@ -24,7 +24,9 @@ import bag_synth as S  # noqa: E402
 
 from gtmbmf_ros.bags import DEFAULT_TOPICS, MARKER, METADATA, topic_spec, typestore  # noqa: E402
 from gtmbmf_ros.bags.reader import bag_info, list_episodes, read_episode, read_run  # noqa: E402
-from gtmbmf_ros.bags.writer import EpisodeBag, RunRecorder, f64ma_cdr, recover, write_bag  # noqa: E402
+from gtmbmf_ros.bags.bagfile import EpisodeBag, write_bag  # noqa: E402
+from gtmbmf_ros.bags.recovery import recover  # noqa: E402
+from gtmbmf_ros.bags.router import RunRecorder  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 PUB = Path(__file__).with_name("bag_pub.py")
@@ -225,10 +227,11 @@ def _bad_rows():
     badflag = good.copy()
     badflag[11] = 0.5
     wrong_labels = [("seq", 1), ("episode", 1), ("step", 1), ("obz", 3)] + labs[4:]
-    short = f64ma_cdr(labs, good)[:-12]                      # truncated CDR
-    return [("nonfinite", f64ma_cdr(labs, nan)), ("range", f64ma_cdr(labs, badflag)),
-            ("layout", f64ma_cdr(wrong_labels, good)),
-            ("size", f64ma_cdr(labs[:3] + [("obs", 4)] + labs[4:], np.r_[good[:6], 0, good[6:]])),
+    short = S.f64ma_cdr(labs, good)[:-12]                      # truncated CDR
+    return [("nonfinite", S.f64ma_cdr(labs, nan)), ("range", S.f64ma_cdr(labs, badflag)),
+            ("layout", S.f64ma_cdr(wrong_labels, good)),
+            ("size", S.f64ma_cdr(labs[:3] + [("obs", 4)] + labs[4:],
+                                 np.r_[good[:6], 0, good[6:]])),
             ("deserialize", short)]
 
 

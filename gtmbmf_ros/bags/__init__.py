@@ -3,7 +3,12 @@
 Pure Python on top of ``rosbags`` (Jazzy typestore): nothing here imports rclpy, so bags
 can be read, plotted and replayed into a ReplayBuffer on a machine without ROS. The
 recorder *node* (``gtmbmf_ros.nodes.recorder``) is the only rclpy user; it feeds raw CDR
-bytes into :class:`gtmbmf_ros.bags.writer.RunRecorder`.
+bytes into :class:`gtmbmf_ros.bags.router.RunRecorder`.
+
+Modules: ``router`` (the live stream -> one bag per episode; its records in ``records``),
+``bagfile`` (one bag on disk: EpisodeBag, write_bag), ``recovery`` (rebuild an interrupted
+bag), ``reader`` (bags -> numpy), ``replay`` (bags -> ReplayBuffer), ``f64ma`` (cheap reads
+of raw Float64MultiArray); ``writer`` re-exports the writing entry points.
 
 Layout (one bag per episode, see docs/bags.md)::
 
@@ -19,6 +24,8 @@ import functools
 import re
 from dataclasses import dataclass
 
+from ..wire.qos import QosSpec
+
 STORE_NAME = "ROS2_JAZZY"
 CUSTOM_PREFIX = "gtmbmf/"
 METADATA = "metadata.yaml"
@@ -29,15 +36,13 @@ RUN_FILE = "run.yaml"
 EP_DIR_RE = re.compile(r"^(?:ep(?P<index>\d+)_(?P<kind>train|unknown)"
                        r"|eval(?P<block>\d+)_(?P<ordinal>\d+))(?:_(?P<dup>\d+))?$")
 
-# Topics of the loop besides the msg_schemas ones: (name, type, qos dict)
+# Topics of the loop besides the msg_schemas ones: (name, type, qos)
 _EXTRA = {
     "/parameter_events": ("rcl_interfaces/msg/ParameterEvent",
-                          {"reliability": "reliable", "durability": "volatile",
-                           "history": "keep_last", "depth": 1000}),
-    "/rosout": ("rcl_interfaces/msg/Log",
-                {"reliability": "reliable", "durability": "transient_local",
-                 "history": "keep_last", "depth": 1000}),
+                          QosSpec("reliable", "volatile", "keep_last", 1000)),
+    "/rosout": ("rcl_interfaces/msg/Log", QosSpec("reliable", "transient_local", "keep_last", 1000)),
 }
+_OTHER_QOS = QosSpec("reliable", "volatile", "keep_last", 100)   # a "name:pkg/msg/Type" topic
 # Recorded by default (/rosout is optional: add it to the `topics` parameter): every
 # msg_schemas topic naming `recorder` as a subscriber (tests/test_bags.py keeps this in
 # sync), actor_weights, and /parameter_events.
@@ -57,12 +62,12 @@ def typestore():
 
 @dataclass(frozen=True)
 class TopicSpec:
-    """One recorded topic: ``name`` as given (relative or absolute), ROS type, QoS dict
-    (msg_schemas style: reliability, durability, history, depth)."""
+    """One recorded topic: ``name`` as given (relative or absolute), ROS type, the QoS its
+    publishers use (the schema's)."""
 
     name: str
     type: str
-    qos: dict
+    qos: QosSpec
     schema: str | None = None      # msg_schemas stem, for schema-coded topics
 
     @property
@@ -72,7 +77,7 @@ class TopicSpec:
 
     @property
     def latched(self) -> bool:
-        return self.qos.get("durability") == "transient_local"
+        return self.qos.latched
 
 
 def topic_spec(entry: str) -> TopicSpec:
@@ -81,11 +86,10 @@ def topic_spec(entry: str) -> TopicSpec:
 
     if ":" in entry:
         name, typ = entry.split(":", 1)
-        return TopicSpec(name, typ, {"reliability": "reliable", "durability": "volatile",
-                                     "history": "keep_last", "depth": 100})
+        return TopicSpec(name, typ, _OTHER_QOS)
     if entry in _EXTRA:
         typ, qos = _EXTRA[entry]
-        return TopicSpec(entry, typ, dict(qos))
+        return TopicSpec(entry, typ, qos)
     try:
         s = load_schema(entry)
     except FileNotFoundError:
@@ -93,7 +97,7 @@ def topic_spec(entry: str) -> TopicSpec:
                          f"'name:pkg/msg/Type'") from None
     if s.is_service:
         raise ValueError(f"{entry!r} is a service, not a topic")
-    return TopicSpec(s.topic, s.type, dict(s.qos), schema=s.name)
+    return TopicSpec(s.topic, s.type, s.qos_spec, schema=s.name)
 
 
 def topic_key(topic: str) -> str:

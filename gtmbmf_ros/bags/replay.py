@@ -14,8 +14,6 @@ from collections import Counter
 from pathlib import Path
 from typing import Callable, Iterable
 
-import numpy as np
-
 
 def _stderr(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
@@ -83,8 +81,3 @@ def prefill_buffer(buffer, bag_dirs: Iterable[str | Path] | str | Path,
             f"({partial} partial, {len(skipped)} skipped); eval skipped {eval_skipped}; "
             f"refused {out['refused_total']} ({ref}); duplicates {dup}")
     return out
-
-
-def buffer_rows(buffer) -> dict[str, np.ndarray]:
-    """The buffer's held transitions, oldest first (test helper)."""
-    return buffer.ordered()

@@ -34,8 +34,10 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rclpy.node import Node
 
 from ..bags import DEFAULT_TOPICS, topic_spec
-from ..bags.writer import RunRecorder, qos_from_rclpy
+from ..bags.bagfile import FlushUnsupported
+from ..bags.router import RunRecorder
 from ..wire import import_interface
+from ..wire.qos import QosSpec, rosbags_qos_from_rclpy
 
 
 MIN_DEPTH, MIN_DEPTH_LATCHED = 100, 4
@@ -57,21 +59,11 @@ def run_folder(record_dir: str, run_id: str) -> Path:
     return run_dir
 
 
-def _qos_profile(qos: dict):
+def _qos_profile(qos: QosSpec):
     """The schema QoS (reliability, durability) with a deeper queue: a recorder must not
     lose bursts (e.g. /clock is keep_last 1; one executor pass takes one message per
     topic). Transient-local topics (big actor_weights) get a small floor only."""
-    from rclpy import qos as q
-
-    floor = MIN_DEPTH_LATCHED if qos.get("durability") == "transient_local" else MIN_DEPTH
-    return q.QoSProfile(
-        history={"keep_last": q.HistoryPolicy.KEEP_LAST,
-                 "keep_all": q.HistoryPolicy.KEEP_ALL}[qos.get("history", "keep_last")],
-        depth=max(int(qos.get("depth", 10)), floor),
-        reliability={"reliable": q.ReliabilityPolicy.RELIABLE,
-                     "best_effort": q.ReliabilityPolicy.BEST_EFFORT}[qos["reliability"]],
-        durability={"volatile": q.DurabilityPolicy.VOLATILE,
-                    "transient_local": q.DurabilityPolicy.TRANSIENT_LOCAL}[qos["durability"]])
+    return qos.deeper(MIN_DEPTH_LATCHED if qos.latched else MIN_DEPTH).to_rclpy()
 
 
 class RecorderNode(Node):
@@ -124,11 +116,15 @@ class RecorderNode(Node):
                 import_interface(spec.type), spec.name, self._callback_for(resolved),
                 _qos_profile(spec.qos), raw=True))
             specs[resolved] = spec
-        self.rec = RunRecorder(self.run_dir, specs, run_id=run_id, close_grace_s=grace,
-                               route_delay_s=delay,
-                               flush_period_s=flush, stamp=stamp, repeat_latched=repeat,
-                               offered_qos=self._offered_qos,
-                               log=lambda m: self.get_logger().info(m), background=True)
+        try:
+            self.rec = RunRecorder(self.run_dir, specs, run_id=run_id, close_grace_s=grace,
+                                   route_delay_s=delay,
+                                   flush_period_s=flush, stamp=stamp, repeat_latched=repeat,
+                                   offered_qos=self._offered_qos,
+                                   log=lambda m: self.get_logger().info(m), background=True)
+        except FlushUnsupported as exc:     # bags would not survive a crash: refuse
+            self.get_logger().fatal(f"refusing to start: {exc}")
+            raise SystemExit(f"recorder: refusing to start: {exc}") from None
         self._timer = self.create_timer(0.05, self.rec.poll)
         # Ctrl-C never interrupts a bag write: run_node turns signals into a clean stop.
         self.get_logger().info(f"RECORDER READY {self.run_dir} topics={sorted(specs)}")
@@ -140,7 +136,8 @@ class RecorderNode(Node):
         return cb
 
     def _offered_qos(self, topic: str) -> list:
-        return [qos_from_rclpy(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+        return [rosbags_qos_from_rclpy(i.qos_profile)
+                for i in self.get_publishers_info_by_topic(topic)]
 
     def close(self):
         rec = getattr(self, "rec", None)
