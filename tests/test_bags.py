@@ -13,7 +13,6 @@ import random
 import re
 import signal
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ import bag_synth as S  # noqa: E402
 
 from gtmbmf_ros.bags import DEFAULT_TOPICS, MARKER, METADATA, topic_spec, typestore  # noqa: E402
 from gtmbmf_ros.bags.reader import bag_info, list_episodes, read_episode, read_run  # noqa: E402
-from gtmbmf_ros.bags.bagfile import EpisodeBag, write_bag  # noqa: E402
+from gtmbmf_ros.bags.bagfile import EpisodeBag, FlushUnsupported, write_bag  # noqa: E402
 from gtmbmf_ros.bags.recovery import recover  # noqa: E402
 from gtmbmf_ros.bags.router import RunRecorder  # noqa: E402
 
@@ -50,7 +49,9 @@ def stock_hash(msgtype: str) -> str:
         if p.is_file():
             j = json.loads(p.read_text())
             return next(h["hash_string"] for h in j["type_hashes"] if h["type_name"] == msgtype)
-    pytest.skip(f"no installed type description for {msgtype}")
+    # the ROS wheels (and every ROS install) ship these files: missing means a broken install
+    pytest.fail(f"no installed type description for {msgtype} under {sys.prefix}/share or "
+                f"/opt/ros/jazzy/share", pytrace=False)
 
 
 def check_episode(ep_data, ep, counts=None):
@@ -119,6 +120,29 @@ def read_with_mcap(bag_dir: Path):
             msgs.setdefault(channel.topic, []).append((message.log_time, decoded))
             chans[channel.topic] = (schema.name, schema.encoding, channel.message_encoding)
     return msgs, chans
+
+
+def flushed_messages(mcap_file: Path) -> list[tuple[str, int, bytes]]:
+    """(topic, log_time, data) of every message an independent reader (mcap's stream
+    reader, not rosbags) finds in a copy of an open bag's .mcap taken now: an open bag has
+    no summary yet, so the copy ends after the last complete record."""
+    import io
+
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message
+    from mcap.stream_reader import StreamReader
+
+    data = mcap_file.read_bytes()
+    topics, out = {}, []
+    try:
+        for rec in StreamReader(io.BytesIO(data), skip_magic=False).records:
+            if isinstance(rec, Channel):
+                topics[rec.id] = rec.topic
+            elif isinstance(rec, Message):
+                out.append((topics[rec.channel_id], rec.log_time, bytes(rec.data)))
+    except McapError:       # EndOfFile: the copy ends where the writer has got to
+        pass
+    return out
 
 
 def check_with_mcap(bag_dir: Path, ep):
@@ -311,6 +335,75 @@ def test_interrupted_bag_is_skipped_and_recoverable(tmp_path):
         recover(snap)                                   # complete now: refuses
 
 
+def test_flush_reaches_the_disk_mid_episode(tmp_path):
+    """rosbags keeps the current MCAP chunk in memory (up to 1 MiB); EpisodeBag.flush puts
+    it in the file while the bag stays open: a copy of the file read with mcap holds exactly
+    the messages written before each flush, byte for byte."""
+    tr = [S.encode_cdr(k, v) for k, v in S.events() if k == "transition"]
+    assert len(tr) == 18
+    path = tmp_path / "ep000000_train"
+    bag = EpisodeBag(path, {"/transition": (LOOP_TYPES["transition"], []),
+                            "/reward": (LOOP_TYPES["reward"], [])}, fsync=True)
+    sent = []
+    for i, raw in enumerate(tr[:5]):
+        bag.write("/transition", 1000 + i, raw)
+        sent.append(("/transition", 1000 + i, raw))
+    assert flushed_messages(bag.mcap_path) == []            # still in memory
+    bag.flush()
+    assert flushed_messages(bag.mcap_path) == sent
+    reward = S.encode_cdr("reward", {"data": -0.5})
+    for i, raw in enumerate(tr[5:], 5):
+        bag.write("/transition", 1000 + i, raw)
+        sent.append(("/transition", 1000 + i, raw))
+    bag.write("/reward", 2000, reward)
+    sent.append(("/reward", 2000, reward))
+    assert flushed_messages(bag.mcap_path) == sent[:5]     # the second batch: not yet
+    bag.flush()
+    assert flushed_messages(bag.mcap_path) == sent
+    size = bag.mcap_path.stat().st_size
+    bag.flush()                                             # nothing new: nothing written
+    assert bag.mcap_path.stat().st_size == size
+    assert not (path / METADATA).exists() and (path / MARKER).exists()
+    bag.close()
+    msgs, _ = read_with_mcap(path)                          # finished: each message once
+    assert [t for t, _ in msgs["/transition"]] == [1000 + i for i in range(18)]
+    assert [t for t, _ in msgs["/reward"]] == [2000]
+    assert bag_info(path).readable
+    assert dict(read_episode(path).counts) == {"transition": 18, "reward": 1}   # rosbags
+
+
+def test_flush_fails_loudly_if_rosbags_internals_change(tmp_path, monkeypatch):
+    """flush() needs private parts of rosbags' MCAP writer: without them a bag refuses to
+    open (and the recorder to start), and a close_chunk() that stops writing the chunk
+    makes flush() raise, never a silent no-op."""
+    from rosbags.rosbag2.storage_mcap import McapWriter
+
+    from gtmbmf_ros.bags import bagfile
+
+    topics = {"/transition": (LOOP_TYPES["transition"], [])}
+    raw = [S.encode_cdr(k, v) for k, v in S.events() if k == "transition"][0]
+    with monkeypatch.context() as m:
+        m.delattr(McapWriter, "close_chunk")
+        with pytest.raises(FlushUnsupported, match=r"^rosbags \S+: .*close_chunk\(\).*"
+                                                   r"rosbags==0\.11\.9"):
+            EpisodeBag(tmp_path / "a", topics)
+    with monkeypatch.context() as m:
+        m.setattr(McapWriter, "close_chunk", lambda self: None)     # "changed" internals
+        bag = EpisodeBag(tmp_path / "b", topics, fsync=False)
+        bag.write("/transition", 1, raw)
+        with pytest.raises(FlushUnsupported, match="no longer writes the pending chunk"):
+            bag.flush()
+        bag.writer.abort()
+        bagfile.check_flush_support.cache_clear()
+        try:
+            with pytest.raises(FlushUnsupported):
+                RunRecorder(tmp_path / "run", _specs(), fsync=False, log=lambda msg: None)
+        finally:
+            bagfile.check_flush_support.cache_clear()
+    assert not (tmp_path / "run").exists()                  # refused before creating anything
+    bagfile.check_flush_support()                           # the real rosbags passes
+
+
 # ----------------------------------------------------------------------------- live
 def _spawn_recorder(ros_env, record_dir, run_id, extra=()):
     return ros_env.spawn_node("gtmbmf_ros.nodes.recorder", [
@@ -378,7 +471,14 @@ def test_live_sigkill_mid_episode(ros_env, tmp_path):
     wait_until(lambda: all((run_dir / e["name"] / METADATA).exists() for e in done)
                and (run_dir / last["name"]).exists(), timeout=20,
                msg=lambda: "finished episodes closed\n" + ros_env.all_output())
-    time.sleep(1.0)                             # > flush_period: the open bag was flushed
+    # the open bag's 2 transitions reached the file (routed after route_delay, then flushed)
+    mcap = run_dir / last["name"] / f"{last['name']}.mcap"
+
+    def flushed_transitions():
+        return mcap.exists() and sum(t == "/transition" for t, _, _ in flushed_messages(mcap))
+    wait_until(lambda: flushed_transitions() == 2, timeout=30,
+               msg=lambda: f"2 flushed transitions in {mcap} (have {flushed_transitions()})\n"
+                           + ros_env.all_output())
     os.killpg(rec.pid, signal.SIGKILL)
     rec.wait(10)
     infos = {i.path.name: i for i in list_episodes(run_dir)}
@@ -396,13 +496,12 @@ def test_live_sigkill_mid_episode(ros_env, tmp_path):
     out = prefill_buffer(buf, [run_dir], log=None)
     assert out["loaded"] == sum(len(e["reward"]) for e in done if not e["eval"])
     assert len(out["bags_skipped"]) == 1
-    # the unfinished one: recover what was flushed (a prefix of the last episode)
+    # the unfinished one: recover what was flushed (the 2 steps of the last episode)
     recover(run_dir / last["name"], log=lambda m: None)
     d = read_episode(run_dir / last["name"])
     assert d.info.status == "recovered"
-    k = d.steps
-    assert 1 <= k <= 2, k
-    np.testing.assert_allclose(d.transitions["obs"], last["obs"][:k])
+    assert d.steps == 2, d.steps
+    np.testing.assert_allclose(d.transitions["obs"], last["obs"][:2])
     np.testing.assert_array_equal(d.transitions["next_obs"][:-1], d.transitions["obs"][1:])
 
 

@@ -181,11 +181,13 @@ def check_flush_support() -> None:
                                      "std_msgs/msg/Float64"))
         bag = EpisodeBag(Path(tmp) / "check", {"/check": ("std_msgs/msg/Float64", [])},
                          fsync=False)
-        size = bag.mcap_path.stat().st_size
-        bag.write("/check", 1, raw)
-        bag.flush()
-        grew = bag.mcap_path.stat().st_size - size
-        bag.close()
+        try:
+            size = bag.mcap_path.stat().st_size
+            bag.write("/check", 1, raw)
+            bag.flush()
+            grew = bag.mcap_path.stat().st_size - size
+        finally:
+            bag.writer.abort()          # a throw-away file: no summary needed
         if grew < len(raw):
             raise _unsupported("a flushed message did not reach the .mcap file")
 
