@@ -313,17 +313,17 @@ class RunRecorder:
                 return
             slot = min(later, key=lambda s: s.key)
             slot.late[msg.topic] += 1
-        self._write(slot, Stamped(msg.topic, log_ns, msg.raw))
+        self._write(slot, msg.topic, log_ns, msg.raw)
 
-    def _write(self, slot: EpisodeSlot, m: Stamped) -> None:
-        if slot.first_log is None or m.log_ns < slot.first_log:
-            slot.first_log = m.log_ns
+    def _write(self, slot: EpisodeSlot, topic: str, log_ns: int, raw: bytes) -> None:
+        if slot.first_log is None or log_ns < slot.first_log:
+            slot.first_log = log_ns
         if slot.bag is None:
-            slot.pending.append(m)
+            slot.pending.append(Stamped(topic, log_ns, raw))
             if slot.eval is not None:
                 self._open(slot)
             return
-        slot.bag.write(m.topic, m.log_ns, m.raw)
+        slot.bag.write(topic, log_ns, raw)
 
     def _ordinal(self, slot: EpisodeSlot) -> int:
         return sum(1 for s in self.slots.values() if s.key.generation == slot.key.generation
