@@ -544,3 +544,17 @@ def test_default_topics_cover_every_schema_the_recorder_subscribes_to():
     assert {"actor_weights", "/clock", "/parameter_events"} <= have
     for t in DEFAULT_TOPICS:                      # types resolve in the Jazzy typestore
         assert typestore().hash_rihs01(topic_spec(t).type).startswith("RIHS01_")
+
+
+def test_recorder_subscription_qos_is_the_schema_qos_with_a_deeper_queue():
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+    from gtmbmf_ros.nodes.recorder import MIN_DEPTH, MIN_DEPTH_LATCHED, _qos_profile
+
+    got = {t: _qos_profile(topic_spec(t).qos) for t in DEFAULT_TOPICS}
+    assert got["transition"].depth == 1000                       # already deeper
+    assert got["learner_status"].depth == MIN_DEPTH == 100       # schema: keep_last 10
+    assert got["actor_weights"].depth == MIN_DEPTH_LATCHED == 4  # schema: 1, latched, big
+    assert got["actor_weights"].durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert all(p.reliability == ReliabilityPolicy.RELIABLE for p in got.values())
+    assert got["/clock"].durability == DurabilityPolicy.VOLATILE
