@@ -404,6 +404,21 @@ def test_flush_fails_loudly_if_rosbags_internals_change(tmp_path, monkeypatch):
     bagfile.check_flush_support()                           # the real rosbags passes
 
 
+def test_recorder_node_refuses_to_start_without_flush(tmp_path):
+    """The recorder command ends with one line (no traceback, exit 1) before it joins the
+    graph when rosbags cannot flush."""
+    import subprocess
+
+    code = ("import sys; from rosbags.rosbag2.storage_mcap import McapWriter; "
+            "del McapWriter.close_chunk; from gtmbmf_ros.nodes.recorder import main; "
+            f"sys.exit(main(['--ros-args', '-p', 'record_dir:={tmp_path}']))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert r.stderr.startswith("recorder: refusing to start: rosbags ") and "close_chunk" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
 # ----------------------------------------------------------------------------- live
 def _spawn_recorder(ros_env, record_dir, run_id, extra=()):
     return ros_env.spawn_node("gtmbmf_ros.nodes.recorder", [

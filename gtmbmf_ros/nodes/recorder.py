@@ -34,7 +34,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rclpy.node import Node
 
 from ..bags import DEFAULT_TOPICS, topic_spec
-from ..bags.bagfile import FlushUnsupported
+from ..bags.bagfile import FlushUnsupported, check_flush_support
 from ..bags.router import RunRecorder
 from ..wire import import_interface
 from ..wire.qos import QosSpec, rosbags_qos_from_rclpy
@@ -116,15 +116,11 @@ class RecorderNode(Node):
                 import_interface(spec.type), spec.name, self._callback_for(resolved),
                 _qos_profile(spec.qos), raw=True))
             specs[resolved] = spec
-        try:
-            self.rec = RunRecorder(self.run_dir, specs, run_id=run_id, close_grace_s=grace,
-                                   route_delay_s=delay,
-                                   flush_period_s=flush, stamp=stamp, repeat_latched=repeat,
-                                   offered_qos=self._offered_qos,
-                                   log=lambda m: self.get_logger().info(m), background=True)
-        except FlushUnsupported as exc:     # bags would not survive a crash: refuse
-            self.get_logger().fatal(f"refusing to start: {exc}")
-            raise SystemExit(f"recorder: refusing to start: {exc}") from None
+        self.rec = RunRecorder(self.run_dir, specs, run_id=run_id, close_grace_s=grace,
+                               route_delay_s=delay,
+                               flush_period_s=flush, stamp=stamp, repeat_latched=repeat,
+                               offered_qos=self._offered_qos,
+                               log=lambda m: self.get_logger().info(m), background=True)
         self._timer = self.create_timer(0.05, self.rec.poll)
         # Ctrl-C never interrupts a bag write: run_node turns signals into a clean stop.
         self.get_logger().info(f"RECORDER READY {self.run_dir} topics={sorted(specs)}")
@@ -149,6 +145,11 @@ class RecorderNode(Node):
 def main(args=None) -> int:
     from .runtime import run_node
 
+    try:
+        check_flush_support()       # bags that a crash would lose whole: refuse to record
+    except FlushUnsupported as exc:
+        print(f"recorder: refusing to start: {exc}", file=sys.stderr, flush=True)
+        return 1
     return run_node(RecorderNode, args)
 
 
