@@ -414,7 +414,8 @@ def test_recorder_node_refuses_to_start_without_flush(tmp_path):
             f"sys.exit(main(['--ros-args', '-p', 'record_dir:={tmp_path}']))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1, r.stdout + r.stderr
-    assert r.stderr.startswith("recorder: refusing to start: rosbags ") and "close_chunk" in r.stderr
+    assert r.stderr.startswith("recorder: refusing to start: rosbags "), r.stderr
+    assert "close_chunk" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
     assert list(tmp_path.iterdir()) == []
 

@@ -40,7 +40,8 @@ EP_DIR_RE = re.compile(r"^(?:ep(?P<index>\d+)_(?P<kind>train|unknown)"
 _EXTRA = {
     "/parameter_events": ("rcl_interfaces/msg/ParameterEvent",
                           QosSpec("reliable", "volatile", "keep_last", 1000)),
-    "/rosout": ("rcl_interfaces/msg/Log", QosSpec("reliable", "transient_local", "keep_last", 1000)),
+    "/rosout": ("rcl_interfaces/msg/Log",
+                QosSpec("reliable", "transient_local", "keep_last", 1000)),
 }
 _OTHER_QOS = QosSpec("reliable", "volatile", "keep_last", 100)   # a "name:pkg/msg/Type" topic
 # Recorded by default (/rosout is optional: add it to the `topics` parameter): every
