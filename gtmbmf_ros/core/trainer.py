@@ -159,7 +159,7 @@ class Trainer:
         if tc.checkpoint_every:
             self.checkpoint()
         plot_learning_curve(self.out / "episodes.csv", self.out / "evals.csv",
-                            self.out / "curve.png", f"{tc.env_id} {self.cfg.schedule.algo}")
+                            self.out / "curve.png", config=self.cfg)
         return p
 
 

@@ -442,8 +442,7 @@ class LearnerNode(Node):
             self.checkpoint()
         try:
             plot_learning_curve(self.out / "episodes.csv", self.out / "evals.csv",
-                                self.out / "curve.png",
-                                f"{self.cfg.trainer.env_id} {self.cfg.schedule.algo} (ROS)")
+                                self.out / "curve.png", config=self.cfg)
         except Exception as exc:  # a plot must never lose the checkpoint
             self.get_logger().warning(f"plot failed: {exc}")
 
