@@ -50,6 +50,8 @@ setup(
     include_package_data=False,
     data_files=data_files,
     python_requires=">=3.10",
+    # What the package needs; the exact tested versions of all of it are in constraints.txt,
+    # which `make venv` applies to every pip call (a sourced ROS 2 keeps its own numpy/yaml).
     # NOT torch: a loose `torch` requirement makes pip pull the multi-GB CUDA build from
     # PyPI. The Makefile installs the pinned CPU build (torch==2.13.0) first, explicitly.
     # NOT rclpy: it comes from a sourced ROS 2 install or from the `ros-wheels` extra.
@@ -66,8 +68,20 @@ setup(
             "ros-jazzy-rclpy[fastrtps]==7.1.6",
             "ros-jazzy-common-interfaces==5.3.6",
         ],
-        "bags": ["rosbags", "mcap", "mcap-ros2-support"],
-        "test": ["pytest"],
+        "bags": ["rosbags", "mcap"],
+        # tests only: mcap_ros2 reads the bags back independently of our reader; colcon
+        # checks that the package builds as ament_python (tests/test_packaging.py)
+        "test": [
+            "pytest",
+            "pytest-timeout",
+            "mcap-ros2-support",
+            "colcon-core",
+            "colcon-ros",
+            "colcon-package-information",
+        ],
+        # bench/sb3_compare.py. torch is pinned here because stable-baselines3 asks for
+        # torch>=2.3: unpinned, a venv without torch would get the newest (CUDA) build.
+        "bench": ["stable-baselines3", "torch==2.13.0"],
     },
     zip_safe=False,
     maintainer="gtmbmf_ros maintainers",

@@ -5,7 +5,10 @@ from __future__ import annotations
 import ast
 import configparser
 import os
+import re
+import runpy
 import shutil
+import signal
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -18,18 +21,73 @@ from gtmbmf_ros import _paths
 
 ROOT = Path(__file__).resolve().parents[1]
 
-EXEC_DEPENDS = {
-    "rclpy",
-    "std_msgs",
-    "sensor_msgs",
-    "diagnostic_msgs",
-    "rcl_interfaces",
-    "std_srvs",
-    "rosgraph_msgs",
-    "builtin_interfaces",
-    "python3-numpy",
-    "python3-yaml",
+# import name -> rosdep key (rosdistro's rosdep/*.yaml), for every third-party module the
+# package or its tests import. ROS packages are their own key. A new import with no entry
+# here fails test_package_xml: give it a key here and an exec_depend / test_depend.
+ROSDEP_KEYS = {
+    **{ros: ros for ros in (
+        "rclpy", "ament_index_python", "std_msgs", "sensor_msgs", "diagnostic_msgs",
+        "rcl_interfaces", "std_srvs", "rosgraph_msgs", "builtin_interfaces")},
+    "numpy": "python3-numpy",
+    "yaml": "python3-yaml",
+    "matplotlib": "python3-matplotlib",
+    "tqdm": "python3-tqdm",
+    "torch": "python3-torch",
+    "gymnasium": "python3-gymnasium-pip",
+    "mujoco": "python3-mujoco-pip",
+    "rosbags": "python3-rosbags-pip",
+    # rosdep has no key for mcap itself; this one's pip package depends on mcap
+    "mcap": "mcap-ros2-support",
+    "mcap_ros2": "mcap-ros2-support",
+    "pytest": "python3-pytest",
 }
+# pytest.ini's `timeout` option needs the plugin, which no test imports
+TEST_PLUGINS = {"python3-pytest-timeout"}
+
+
+def third_party_imports(folder: Path, local: set[str] = frozenset()) -> dict[str, set[str]]:
+    """Top-level names of every absolute import (module level or inside functions) in
+    folder/**/*.py, stdlib, gtmbmf_ros and ``local`` modules left out -> the files."""
+    found: dict[str, set[str]] = {}
+    for path in sorted(folder.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text("utf-8"), str(path))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                top = name.split(".")[0]
+                if top in sys.stdlib_module_names or top == "gtmbmf_ros" or top in local:
+                    continue
+                found.setdefault(top, set()).add(str(path.relative_to(ROOT)))
+    return found
+
+
+def wire_packages() -> set[str]:
+    """ROS interface packages named by msg_schemas/*.yaml (imported by name at run time)."""
+    types = set()
+    for path in (ROOT / "msg_schemas").glob("*.yaml"):
+        types |= set(re.findall(r"^\s*type:\s*([A-Za-z0-9_]+)/(?:msg|srv|action)/",
+                                path.read_text("utf-8"), re.M))
+    return types
+
+
+def _keys(imports: dict[str, set[str]]) -> set[str]:
+    unknown = {m: sorted(f) for m, f in imports.items() if m not in ROSDEP_KEYS}
+    assert not unknown, f"imports with no rosdep key in ROSDEP_KEYS: {unknown}"
+    return {ROSDEP_KEYS[m] for m in imports}
+
+
+def expected_exec_depends() -> set[str]:
+    return _keys(third_party_imports(ROOT / "gtmbmf_ros")) | wire_packages()
+
+
+def expected_test_depends() -> set[str]:
+    local = {p.stem for d in ("tests", "bench") for p in (ROOT / d).glob("*.py")}
+    tests = _keys(third_party_imports(ROOT / "tests", local))
+    return (tests - expected_exec_depends()) | TEST_PLUGINS
 
 
 def _package_xml():
@@ -52,8 +110,8 @@ def test_package_xml():
     assert root.findtext("version") == gtmbmf_ros.__version__
     assert root.findtext("license") == "Apache-2.0"
     assert root.find("maintainer") is not None and root.find("maintainer").get("email")
-    assert {e.text for e in root.findall("exec_depend")} == EXEC_DEPENDS
-    assert {e.text for e in root.findall("test_depend")} == {"python3-pytest"}
+    assert {e.text for e in root.findall("exec_depend")} == expected_exec_depends()
+    assert {e.text for e in root.findall("test_depend")} == expected_test_depends()
     assert root.findtext("export/build_type") == "ament_python"
 
 
@@ -70,7 +128,77 @@ def test_setup_py_metadata():
     assert not any(r.split("=")[0].split("[")[0].strip().lower() in ("torch", "rclpy") for r in reqs)
     assert "gymnasium[mujoco]==1.4.0" in reqs and "mujoco==4.0.1" in reqs
     extras = ast.literal_eval(kw["extras_require"])
-    assert set(extras) == {"ros-wheels", "bags", "test"}
+    assert set(extras) == {"ros-wheels", "bags", "test", "bench"}
+    # the bench extra pins torch: stable-baselines3 alone would pull the newest (CUDA) build
+    assert "stable-baselines3" in extras["bench"] and "torch==2.13.0" in extras["bench"]
+    assert "mcap-ros2-support" in extras["test"] and "mcap-ros2-support" not in extras["bags"]
+    assert "pytest-timeout" in extras["test"]
+
+
+def _dist(req: str) -> str:
+    """'gymnasium[mujoco]==1.4.0' -> 'gymnasium' (normalised as pip compares names)."""
+    name = re.split(r"[\[=<>!~; ]", req.strip(), maxsplit=1)[0]
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _constraints() -> dict[str, str]:
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text("utf-8").splitlines():
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        m = re.fullmatch(r"([A-Za-z0-9][A-Za-z0-9._-]*)==([A-Za-z0-9.+!-]+)", line)
+        assert m, f"constraints.txt: not an exact pin: {line!r}"
+        assert _dist(m[1]) not in pins, f"constraints.txt pins {m[1]} twice"
+        pins[_dist(m[1])] = m[2]
+    return pins
+
+
+def test_every_dependency_is_pinned_in_constraints():
+    """What setup.py asks for, and all of the tested venv beneath it, has one exact version in
+    constraints.txt (`make venv` applies it to every pip call); where setup.py itself says
+    ==, the two agree."""
+    pins = _constraints()
+    kw = _setup_call()
+    reqs = ast.literal_eval(kw["install_requires"])
+    for extra in ast.literal_eval(kw["extras_require"]).values():
+        reqs += extra
+    reqs += ["torch", "pip", "setuptools", "wheel"]  # installed by the Makefile itself
+    for req in reqs:
+        assert _dist(req) in pins, f"{req} (setup.py / Makefile) is not pinned in constraints.txt"
+        if "==" in req:
+            assert req.split("==")[1] == pins[_dist(req)], (req, pins[_dist(req)])
+    # no local build label: TORCH_PIP_ARGS may choose the build, the version stays 2.13.0
+    assert pins["torch"] == "2.13.0"
+
+
+def test_installed_versions_match_constraints():
+    """The venv running the tests is the pinned one (a stale venv fails here, not later)."""
+    from importlib import metadata
+
+    pins = _constraints()
+    names = ["numpy", "pyyaml", "gymnasium", "mujoco", "matplotlib", "tqdm", "pytest",
+             "pytest-timeout", "colcon-core"]
+    try:
+        import rosbags  # noqa: F401  (the bags extra)
+        names += ["rosbags", "mcap", "mcap-ros2-support"]
+    except ImportError:
+        pass
+    for name in names:
+        if name in ("numpy", "pyyaml") and not _in_venv(metadata.distribution(name)):
+            continue  # a sourced ROS 2's own copy (--system-site-packages), by design
+        assert metadata.version(name) == pins[name], name
+    assert metadata.version("torch").split("+")[0] == pins["torch"]
+
+
+def _in_venv(dist) -> bool:
+    return Path(dist.locate_file("")).resolve().is_relative_to(Path(sys.prefix).resolve())
+
+
+def test_pytest_timeout_is_active(pytestconfig):
+    """pytest.ini's per-test timeout is in force: a hang fails the test instead of the CI run."""
+    assert pytestconfig.pluginmanager.hasplugin("timeout")
+    assert float(pytestconfig.getini("timeout")) > 0
 
 
 def test_setup_cfg_script_dir():
@@ -80,6 +208,163 @@ def test_setup_cfg_script_dir():
     assert cfg["install"]["install_scripts"] == "$base/lib/gtmbmf_ros"
     marker = ROOT / "resource" / "gtmbmf_ros"
     assert marker.is_file() and marker.stat().st_size == 0
+
+
+# ----------------------------------------------------------------- the venv as an ament prefix
+def _ament_tool() -> dict:
+    return runpy.run_path(str(ROOT / "tools" / "ament_prefix.py"))
+
+
+def _console_scripts() -> dict[str, str]:
+    scripts = ast.literal_eval(_setup_call()["entry_points"])["console_scripts"]
+    return dict((part.strip() for part in s.split("=", 1)) for s in scripts)
+
+
+def _executables(prefix: Path) -> dict[str, Path]:
+    """What `ros2 run gtmbmf_ros <name>` can start: executable files under
+    <prefix>/lib/gtmbmf_ros (the search ros2pkg's get_executable_paths does)."""
+    out = {}
+    for dirpath, dirnames, filenames in os.walk(prefix / "lib" / "gtmbmf_ros"):
+        dirnames[:] = [d for d in dirnames if not d.startswith(".")]
+        for name in filenames:
+            path = Path(dirpath) / name
+            if os.access(path, os.X_OK):
+                out[name] = path
+    return out
+
+
+def test_venv_is_an_ament_prefix(monkeypatch):
+    """After `make venv`, ament_index_python (what ros2 run / ros2 launch / ros2 pkg use) finds
+    gtmbmf_ros in the venv: marker, share/ with package.xml, launch/, config/, msg_schemas/,
+    and every console script as lib/gtmbmf_ros/<name>."""
+    prefix = Path(sys.prefix)
+    left = _ament_tool()["problems"](prefix)
+    assert not left, "the venv is not a complete ament prefix (run `make venv`):\n" + \
+        "\n".join(left)
+    from ament_index_python.packages import (get_package_prefix,
+                                             get_package_share_directory, get_resource)
+
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
+    assert Path(get_package_prefix("gtmbmf_ros")) == prefix
+    assert get_resource("packages", "gtmbmf_ros") == ("", str(prefix))
+    share = Path(get_package_share_directory("gtmbmf_ros"))
+    assert share == prefix / "share" / "gtmbmf_ros"
+    assert (share / "package.xml").samefile(ROOT / "package.xml")
+    for sub in ("config", "msg_schemas", "launch"):
+        pattern = "*.py" if sub == "launch" else "*.yaml"
+        want = sorted(p.name for p in (ROOT / sub).glob(pattern))
+        assert want and sorted(p.name for p in (share / sub).iterdir()) == want, sub
+        assert all((share / sub / n).samefile(ROOT / sub / n) for n in want)
+    # `ros2 launch gtmbmf_ros train.launch.py` walks share/ (not following folder links)
+    found = [Path(root, n) for root, _, files in os.walk(share) for n in files
+             if n == "train.launch.py"]
+    assert found == [share / "launch" / "train.launch.py"]
+    exes = _executables(prefix)
+    assert set(exes) == set(_console_scripts())
+    for name, path in exes.items():
+        shebang = path.read_text("utf-8").splitlines()[0]
+        assert shebang.startswith("#!") and Path(shebang[2:].strip()).parent == prefix / "bin", \
+            (name, shebang)
+
+
+def test_ament_prefix_tool_updates_and_checks(tmp_path):
+    """The layout follows setup.py: a removed data file's link goes, --check names what is
+    missing, a file in the way is never replaced."""
+    tool = _ament_tool()
+    prefix = tmp_path / "venv"
+    (prefix / "bin").mkdir(parents=True)
+    for name in _console_scripts():
+        (prefix / "bin" / name).write_text("#!/bin/sh\n")
+    assert tool["main"](["--check", str(prefix)]) == 1
+    assert tool["main"]([str(prefix)]) == 0 and tool["problems"](prefix) == []
+    assert tool["build"](prefix) == []  # idempotent
+    stale = prefix / "share" / "gtmbmf_ros" / "config" / "gone.yaml"
+    stale.symlink_to(ROOT / "config" / "gone.yaml")
+    assert any("stale" in p for p in tool["problems"](prefix))
+    assert tool["main"]([str(prefix)]) == 0 and not stale.is_symlink()
+    (prefix / "lib" / "gtmbmf_ros" / "sim").unlink()
+    (prefix / "lib" / "gtmbmf_ros" / "sim").write_text("mine")
+    assert tool["main"]([str(prefix)]) == 1
+    assert (prefix / "lib" / "gtmbmf_ros" / "sim").read_text() == "mine"
+
+
+def test_activate_and_setup_bash_export_ament_prefix_path(tmp_path):
+    """`source .venv/bin/activate` (or `source .venv/setup.bash`) puts the venv first on
+    AMENT_PREFIX_PATH once; `deactivate` restores what was there."""
+    prefix = Path(sys.prefix)
+    script = f"""
+        set -u
+        unset AMENT_PREFIX_PATH
+        . {prefix}/bin/activate; echo "A=$AMENT_PREFIX_PATH"
+        . {prefix}/setup.bash; echo "B=$AMENT_PREFIX_PATH"
+        deactivate; echo "C=${{AMENT_PREFIX_PATH-unset}}"
+        export AMENT_PREFIX_PATH=/opt/ros/jazzy
+        . {prefix}/bin/activate; echo "D=$AMENT_PREFIX_PATH"
+        deactivate; echo "E=$AMENT_PREFIX_PATH"
+        . {prefix}/setup.bash; . {prefix}/setup.bash; echo "F=$AMENT_PREFIX_PATH"
+    """
+    out = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=60,
+                         env={"PATH": os.environ["PATH"], "HOME": str(tmp_path)})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == [
+        f"A={prefix}", f"B={prefix}", "C=unset", f"D={prefix}:/opt/ros/jazzy",
+        "E=/opt/ros/jazzy", f"F={prefix}:/opt/ros/jazzy"]
+
+
+# `ros2 run gtmbmf_ros <exe> ARGS` without ros2cli: the same index lookup, then exec
+ROS2_RUN = """
+import os, sys
+from ament_index_python.packages import get_package_prefix
+exe = os.path.join(get_package_prefix("gtmbmf_ros"), "lib", "gtmbmf_ros", sys.argv[1])
+os.execv(exe, [exe] + sys.argv[2:])
+"""
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_ros2_run_starts_every_node_from_the_venv(ros_env, tmp_path):
+    """With only `source .venv/setup.bash`, sim, policy, learner and recorder start from
+    lib/gtmbmf_ros, join the graph, and stop cleanly (exit 0) on SIGINT, as after ros2 run."""
+    import rosnet
+    from probe import Probe
+
+    prefix = Path(sys.prefix)
+    env = {k: v for k, v in ros_env.env.items() if k != "AMENT_PREFIX_PATH"}
+    args = {"sim": [], "policy": [], "learner": ["-p", f"out_dir:={tmp_path / 'run'}"],
+            "recorder": ["-p", f"record_dir:={tmp_path / 'bags'}"]}
+    procs = {}
+    probe = None
+    try:
+        for name, extra in args.items():
+            cmd = (f". {prefix}/setup.bash && exec {sys.executable} -c '{ROS2_RUN}' {name} "
+                   + " ".join(["--ros-args", *extra]))
+            log = open(tmp_path / f"{name}.log", "wb")
+            procs[name] = (subprocess.Popen(["bash", "-c", cmd], env=env, cwd=tmp_path,
+                                            stdin=subprocess.DEVNULL, stdout=log,
+                                            stderr=subprocess.STDOUT, start_new_session=True),
+                           log)
+        probe = Probe(ros_env.domain_id)
+
+        def logs():
+            return "\n".join(f"--- {n} rc={p.poll()}\n" + (tmp_path / f"{n}.log").read_text(
+                errors="replace") for n, (p, _) in procs.items())
+
+        def all_up():
+            dead = [n for n, (p, _) in procs.items() if p.poll() is not None]
+            assert not dead, f"{dead} exited early:\n{logs()}"
+            return set(args) <= set(probe.node.get_node_names())
+        rosnet.wait_until(all_up, timeout=180, interval=0.2, msg=lambda: "all four nodes in "
+                          f"the graph; seen {probe.node.get_node_names()}\n{logs()}")
+        for p, _ in procs.values():
+            os.killpg(p.pid, signal.SIGINT)
+        codes = {n: p.wait(120) for n, (p, _) in procs.items()}
+        assert codes == dict.fromkeys(args, 0), logs()
+    finally:
+        if probe is not None:
+            probe.close()
+        for p, log in procs.values():
+            rosnet.kill_group(p)
+            log.close()
 
 
 def test_share_dir_source_tree(tmp_path):
@@ -125,7 +410,7 @@ def test_colcon_accepts_package(tmp_path):
     assert info.returncode == 0, info.stderr
     assert "type: ros.ament_python" in info.stdout
     run_line = next(line for line in info.stdout.splitlines() if line.strip().startswith("run:"))
-    assert set(run_line.split(":", 1)[1].split()) == EXEC_DEPENDS
+    assert set(run_line.split(":", 1)[1].split()) == expected_exec_depends()
 
 
 def test_ros_launch_file_names_our_executables():
