@@ -187,7 +187,7 @@ def test_installed_versions_match_constraints():
     for name in names:
         if name in ("numpy", "pyyaml") and not _in_venv(metadata.distribution(name)):
             continue  # a sourced ROS 2's own copy (--system-site-packages), by design
-        assert metadata.version(name) == pins[name], name
+        assert metadata.version(name) == pins.get(name), f"{name}: installed vs constraints.txt"
     assert metadata.version("torch").split("+")[0] == pins["torch"]
 
 
@@ -282,6 +282,11 @@ def test_ament_prefix_tool_updates_and_checks(tmp_path):
     stale.symlink_to(ROOT / "config" / "gone.yaml")
     assert any("stale" in p for p in tool["problems"](prefix))
     assert tool["main"]([str(prefix)]) == 0 and not stale.is_symlink()
+    dropped = prefix / "share" / "gtmbmf_ros" / "old_folder"  # a data folder setup.py dropped
+    dropped.mkdir()
+    (dropped / "x.yaml").symlink_to(ROOT / "config" / "pendulum.yaml")
+    assert tool["main"](["--check", str(prefix)]) == 1
+    assert tool["main"]([str(prefix)]) == 0 and not dropped.exists()
     (prefix / "lib" / "gtmbmf_ros" / "sim").unlink()
     (prefix / "lib" / "gtmbmf_ros" / "sim").write_text("mine")
     assert tool["main"]([str(prefix)]) == 1

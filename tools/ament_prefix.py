@@ -136,6 +136,17 @@ def _ours(link: Path, prefix: Path, root: Path) -> bool:
     return os.path.normpath(target).startswith(str(root) + os.sep)
 
 
+def _stale(prefix: Path, links: dict[Path, Path], root: Path) -> list[Path]:
+    """Our symlinks that the plan no longer has: in the planned folders, and anywhere under
+    share/gtmbmf_ros and lib/gtmbmf_ros (a data folder setup.py dropped)."""
+    folders = {link.parent for link in links}
+    for top in (prefix / "share" / PACKAGE, prefix / "lib" / PACKAGE):
+        if top.is_dir():
+            folders |= {Path(d) for d, _, _ in os.walk(top)}
+    return sorted(entry for folder in folders if folder.is_dir() for entry in folder.iterdir()
+                  if entry.is_symlink() and entry not in links and _ours(entry, prefix, root))
+
+
 def problems(prefix: Path, root: Path = ROOT) -> list[str]:
     """What differs from the planned layout (empty: the prefix is complete and current)."""
     out = []
@@ -148,10 +159,8 @@ def problems(prefix: Path, root: Path = ROOT) -> list[str]:
                        + (" (pip install -e . puts the scripts in bin/)"
                           if link.parent.name == PACKAGE and link.parent.parent.name == "lib"
                           else ""))
-    for folder in {link.parent for link in links}:
-        for entry in folder.iterdir() if folder.is_dir() else ():
-            if entry.is_symlink() and entry not in links and _ours(entry, prefix, root):
-                out.append(f"{entry} is stale (setup.py no longer installs it)")
+    for entry in _stale(prefix, links, root):
+        out.append(f"{entry} is stale (setup.py no longer installs it)")
     setup = prefix / "setup.bash"
     if not setup.is_file() or setup.read_text() != SETUP_BASH.format(
             prefix=prefix, prefix_q=_shell_quote(prefix)):
@@ -196,11 +205,12 @@ def build(prefix: Path, root: Path = ROOT) -> list[str]:
     for link, target in links.items():
         if _link(link, target):
             changed.append(f"{link} -> {target}")
-    for folder in {link.parent for link in links}:
-        for entry in folder.iterdir():
-            if entry.is_symlink() and entry not in links and _ours(entry, prefix, root):
-                entry.unlink()
-                changed.append(f"removed stale {entry}")
+    planned = {link.parent for link in links}
+    for entry in _stale(prefix, links, root):
+        entry.unlink()
+        changed.append(f"removed stale {entry}")
+        if entry.parent not in planned and not any(entry.parent.iterdir()):
+            entry.parent.rmdir()
     setup = prefix / "setup.bash"
     text = SETUP_BASH.format(prefix=prefix, prefix_q=_shell_quote(prefix))
     if not setup.is_file() or setup.read_text() != text:
