@@ -7,6 +7,7 @@ from gtmbmf_ros.core.trainer import Trainer
 
 
 @pytest.mark.learning
+@pytest.mark.timeout(3000)  # 1,500 s on 2 cores shared with ~7 other jobs (pytest.ini)
 def test_gtmbmf_improves_on_mujoco_pendulum(tmp_path):
     # K 64 instead of the shipped 128: half the planner's CPU time in the suite; this test
     # asks for a clear improvement, not for the shipped config's speed (docs/results.md)
