@@ -109,6 +109,8 @@ train: venv
 # the exact versions of everything in the venv; run it in a bench-venv so the bench extra is
 # pinned too. torch keeps no local build label (+cpu): TORCH_PIP_ARGS may pick another build.
 lock: $(BENCH_STAMP)
+	@if [ -n "$${ROS_DISTRO:-}" ]; then \
+	  echo "make lock: ERROR: unset ROS_DISTRO: a --system-site-packages venv would lock the system's packages" >&2; exit 1; fi
 	{ echo "# The tested environment: exact versions of every runtime, test and bench dependency,"; \
 	  echo "# applied with -c by every pip call of 'make venv' / 'make bench-venv'."; \
 	  echo "# Regenerate with 'make lock' after upgrading and running 'make test'."; \
