@@ -13,12 +13,13 @@ import numpy as np
 import torch
 
 from . import ddpg
+from .algos import algorithm
 from .config import Config, spec_by_name
 from .model_learning import model_step, refresh_normalizers
 from .networks import Actor, Critic, WorldModel
 from .planner import plan
 from .replay_buffer import ReplayBuffer
-from .schedule import FINETUNE, PRETRAIN, Schedule
+from .schedule import PRETRAIN, Schedule
 
 LR_FIELDS = {"actor_lr": "opt_actor", "critic_lr": "opt_critic", "model_lr": "opt_model"}
 
@@ -29,6 +30,7 @@ class Agent:
     def __init__(self, obs_dim: int, act_dim: int, act_low: np.ndarray, act_high: np.ndarray,
                  cfg: Config, seed: int = 0) -> None:
         self.cfg, self.obs_dim, self.act_dim = cfg, obs_dim, act_dim
+        self.algorithm = algorithm(cfg.schedule.algo)   # what to do in each stage
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.gen = torch.Generator().manual_seed(seed + 1)
@@ -64,11 +66,12 @@ class Agent:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
-        """Action for one observation: random phase, planner (algo=mpc) or mu(s) + noise."""
+        """Action for one observation: random phase, the planner (if the algorithm acts with
+        it) or mu(s); + noise when exploring."""
         if explore and self.random_phase():
             return self.random_action()
         s = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
-        if self.algo == "mpc":
+        if self.algorithm.acts_with_planner:
             a = self.plan(s).action[0]
         else:
             a = self.actor(s)[0]
@@ -97,10 +100,8 @@ class Agent:
         self.env_steps += 1
 
     def uses_model(self) -> bool:
-        """Models train while they can still be used: before stage 3, or always for mpc/mve."""
-        if self.algo in ("mpc", "mve"):
-            return True
-        return self.algo != "ddpg" and self.schedule.stage != FINETUNE
+        """The world model trains in this stage (while the algorithm can still use it)."""
+        return self.algorithm.trains_model(self.schedule.stage)
 
     def update(self) -> dict[str, float]:
         """One env step's worth of updates (Algorithm 1, lines 18-27)."""
@@ -113,7 +114,7 @@ class Agent:
             for _ in range(lc.model_updates_per_step):
                 losses.update(model_step(self.model, self.opt_model,
                                          self.buffer.sample(lc.batch_size, self.rng)))
-        if self.algo == "mpc" and not self.cfg.planner.terminal_value:
+        if not self.algorithm.learns_actor_critic(self.cfg.planner.terminal_value):
             self.last_losses = losses
             return losses
         for _ in range(lc.updates_per_step):
@@ -125,7 +126,7 @@ class Agent:
     def _actor_critic_step(self) -> dict[str, float]:
         lc, pc = self.cfg.learn, self.cfg.planner
         batch = self.buffer.sample(lc.batch_size, self.rng)
-        if self.algo == "mve":
+        if self.algorithm.critic_target == "mve":
             target = ddpg.mve_target(batch, self.actor_t, self.critic_t, self.model, lc.gamma,
                                      lc.mve_horizon)
         else:

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from .algos import FINETUNE, IMITATION, PRETRAIN, algorithm
 from .config import ScheduleConfig
 
-PRETRAIN, IMITATION, FINETUNE = 1, 2, 3
 STAGE_NAMES = {PRETRAIN: "pretrain", IMITATION: "imitation", FINETUNE: "finetune"}
 
 
@@ -29,15 +29,14 @@ class ScheduleState:
 
 
 class Schedule:
-    """Walks stages and horizon episode by episode, per the configured algorithm."""
+    """Walks stages and horizon episode by episode, as the configured algorithm says."""
 
     def __init__(self, cfg: ScheduleConfig, max_horizon: int = 50) -> None:
         self.cfg = cfg
+        self.algorithm = algorithm(cfg.algo)
         self.max_horizon = max_horizon
-        self.state = ScheduleState(horizon=cfg.horizon)
-        if cfg.algo == "mpc":            # pure MPC: plan at a fixed H for ever
-            self.state.stage = IMITATION
-        elif cfg.pretrain_episodes == 0 and cfg.pretrain_steps == 0:
+        self.state = ScheduleState(stage=self.algorithm.stages[0], horizon=cfg.horizon)
+        if self.stage == PRETRAIN and cfg.pretrain_episodes == 0 and cfg.pretrain_steps == 0:
             self._enter_imitation()
 
     # -- reading -------------------------------------------------------------------------
@@ -55,18 +54,17 @@ class Schedule:
 
     @property
     def imitating(self) -> bool:
-        """Stage 2 with H > 0: the actor imitates the planner."""
-        return self.cfg.algo != "mpc" and self.stage == IMITATION and self.horizon > 0
+        """The actor imitates the planner now (stage 2 with H > 0, per the algorithm)."""
+        return self.algorithm.imitates(self.stage, self.horizon)
 
     # -- advancing -----------------------------------------------------------------------
     def _enter_imitation(self) -> None:
-        uses_planner = self.cfg.algo in ("gtmbmf", "mbmf")
+        """Leave stage 1: to stage 2 at the current H, or straight to stage 3 at H = 0."""
         self.state.since_change = 0
         self.state.change_step = self.state.env_steps
-        if uses_planner and self.state.horizon > 0:
-            self.state.stage = IMITATION
-        else:
-            self.state.stage, self.state.horizon = FINETUNE, 0
+        self.state.stage = self.algorithm.after_pretrain(self.state.horizon)
+        if self.state.stage == FINETUNE:
+            self.state.horizon = 0
 
     def end_episode(self, env_steps: int | None = None) -> None:
         """Count one finished training episode and apply Algorithm 1's transitions.
@@ -77,7 +75,7 @@ class Schedule:
         st.episode += 1
         if env_steps is not None:
             st.env_steps = int(env_steps)
-        if cfg.algo == "mpc":
+        if self.algorithm.fixed_stage is not None:
             return
         if st.stage == PRETRAIN:
             done = (st.env_steps >= cfg.pretrain_steps if cfg.pretrain_steps
@@ -87,16 +85,16 @@ class Schedule:
             return
         if st.stage == IMITATION:
             st.since_change += 1
-            mbmf = cfg.algo == "mbmf"
-            steps = cfg.imitation_steps if mbmf else cfg.reduce_every_steps
+            switch = self.algorithm.horizon_decay == "switch"
+            steps = cfg.imitation_steps if switch else cfg.reduce_every_steps
             if steps:
                 due = st.env_steps - st.change_step >= steps
             else:
-                due = st.since_change >= (cfg.imitation_episodes if mbmf else cfg.reduce_every)
+                due = st.since_change >= (cfg.imitation_episodes if switch else cfg.reduce_every)
             if due:
                 st.since_change = 0
                 st.change_step = st.env_steps
-                st.horizon = 0 if mbmf else st.horizon - 1
+                st.horizon = 0 if switch else st.horizon - 1
                 if st.horizon == 0:
                     st.stage = FINETUNE
 
