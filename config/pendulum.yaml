@@ -94,6 +94,8 @@
     resume: false
     # torch intra-op threads (small MLPs run fastest on 1). [1, 64] (read-only at runtime)
     threads: 1
+    # Where the learner's networks, optimisers, minibatches and planner live: auto (CUDA if this machine has it, else the CPU), cpu, cuda or cuda:N. cuda on a machine without CUDA is refused at start. (read-only at runtime)
+    device: auto
 
 # Node-only settings (each node reads the shared block above plus its own block).
 /sim:

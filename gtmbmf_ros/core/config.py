@@ -8,18 +8,23 @@ sections so a flat ROS parameter name (``horizon``) maps to exactly one field.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import yaml
 
 
 def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
-         choices: tuple | None = None, read_only: bool = False, step: float | None = None) -> Any:
-    """A dataclass field with its documentation, range and live-change safety."""
+         choices: tuple | None = None, read_only: bool = False, step: float | None = None,
+         check: Callable[[Any], str | None] | None = None) -> Any:
+    """A dataclass field with its documentation, range and live-change safety.
+
+    ``check`` validates what a range or a list of choices cannot say (a format); it returns
+    why a value is refused, or None."""
     meta = {"doc": doc, "range": (lo, hi), "choices": choices, "read_only": read_only,
-            "step": step}
+            "step": step, "check": check}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -27,6 +32,15 @@ def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = Non
 
 ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
 PLAN_SAMPLING = ("uniform", "policy", "mixed")
+DEVICE_FORMS = "auto, cpu, cuda or cuda:N"
+
+
+def device_problem(value: str) -> str | None:
+    """Why ``value`` is not a device name this package accepts (whether the machine has that
+    device is checked where it is used, by the learner: a policy node may run elsewhere)."""
+    if re.fullmatch(r"auto|cpu|cuda(:\d+)?", value):
+        return None
+    return f"device: {value!r} is not {DEVICE_FORMS}"
 
 
 @dataclass
@@ -142,6 +156,10 @@ class TrainerConfig:
                         read_only=True)
     threads: int = knob(1, "torch intra-op threads (small MLPs run fastest on 1).", 1, 64,
                         read_only=True)
+    device: str = knob("auto", "Where the learner's networks, optimisers, minibatches and "
+                       "planner live: auto (CUDA if this machine has it, else the CPU), cpu, "
+                       "cuda or cuda:N. cuda on a machine without CUDA is refused at start.",
+                       read_only=True, check=device_problem)
 
 
 SECTIONS = {"model": ModelConfig, "learn": LearnConfig, "planner": PlannerConfig,
@@ -185,6 +203,7 @@ class FieldSpec:
     hi: float | None
     choices: tuple | None
     read_only: bool
+    extra_check: Callable[[Any], str | None] | None = None
 
     def coerce(self, value: Any) -> Any:
         if self.type is float and isinstance(value, int) and not isinstance(value, bool):
@@ -212,6 +231,8 @@ class FieldSpec:
             return f"{self.name}: {value!r} is not one of {', '.join(self.choices)}"
         if self.type is list and not all(isinstance(v, int) and v > 0 for v in value):
             return f"{self.name}: expected a list of positive integers"
+        if self.extra_check is not None:
+            return self.extra_check(value)
         return None
 
 
@@ -228,7 +249,7 @@ def field_specs() -> list[FieldSpec]:
             lo, hi = f.metadata["range"]
             specs.append(FieldSpec(section, f.name, _annotation_type(f), default,
                                    f.metadata["doc"], lo, hi, f.metadata["choices"],
-                                   f.metadata["read_only"]))
+                                   f.metadata["read_only"], f.metadata["check"]))
     return specs
 
 
