@@ -29,7 +29,7 @@ class Plan:
 def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: torch.Tensor,
                      generator: torch.Generator | None = None) -> torch.Tensor:
     """Uniform action sequences in the action box, shape [B, K, H, A]."""
-    u = torch.rand(batch, k, horizon, low.shape[0], generator=generator)
+    u = torch.rand(batch, k, horizon, low.shape[0], generator=generator, device=low.device)
     return low + u * (high - low)
 
 
@@ -41,8 +41,8 @@ def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldM
     b, k, horizon, a_dim = sequences.shape
     s = states.unsqueeze(1).expand(b, k, states.shape[-1]).reshape(b * k, -1)
     acts = sequences.reshape(b * k, horizon, a_dim)
-    score = torch.zeros(b * k)
-    alive = torch.ones(b * k)
+    score = torch.zeros(b * k, device=states.device)
+    alive = torch.ones(b * k, device=states.device)
     for t in range(horizon):
         s, r, p_term = model.step(s, acts[:, t])
         score = score + (gamma ** t) * alive * r
@@ -73,7 +73,8 @@ def perturb_sequence(base: torch.Tensor, k: int, noise: float, low: torch.Tensor
     ``noise`` is the std as a fraction of the half action range; sample 0 is the base itself.
     """
     b, _, horizon, a_dim = base.shape
-    eps = torch.randn(b, k, horizon, a_dim, generator=generator) * (noise * (high - low) / 2)
+    eps = torch.randn(b, k, horizon, a_dim, generator=generator, device=base.device) \
+        * (noise * (high - low) / 2)
     eps[:, 0] = 0.0
     return torch.maximum(torch.minimum(base + eps, high), low)
 
@@ -94,7 +95,8 @@ def plan(states: torch.Tensor, horizon: int, num_samples: int, model: WorldModel
     back towards mu'); ``"mixed"``: half of K such perturbations, half uniform sequences.
     """
     if horizon == 0:
-        return Plan(actor(states), torch.full((states.shape[0],), float("nan")))
+        return Plan(actor(states), torch.full((states.shape[0],), float("nan"),
+                                              device=states.device))
     if sampling in ("policy", "mixed"):
         local = num_samples if sampling == "policy" else max(1, num_samples // 2)
         seqs = perturb_sequence(policy_sequence(states, horizon, model, actor), local,
@@ -110,6 +112,6 @@ def plan(states: torch.Tensor, horizon: int, num_samples: int, model: WorldModel
         raise ValueError(f"unknown planner sampling {sampling!r}")
     scores = score_sequences(states, seqs, model, actor_t, critic_t, gamma, terminal_value)
     best_score, best = scores.max(1)
-    action = seqs[torch.arange(states.shape[0]), best, 0]
+    action = seqs[torch.arange(states.shape[0], device=states.device), best, 0]
     return Plan(action, best_score, scores if keep_samples else None,
                 seqs if keep_samples else None)
