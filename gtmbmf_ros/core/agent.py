@@ -15,6 +15,7 @@ import torch
 from . import ddpg
 from .algos import algorithm
 from .config import Config, spec_by_name
+from .device import resolve_device
 from .model_learning import model_step, refresh_normalizers
 from .networks import Actor, Critic, WorldModel
 from .planner import plan
@@ -25,23 +26,33 @@ LR_FIELDS = {"actor_lr": "opt_actor", "critic_lr": "opt_critic", "model_lr": "op
 
 
 class Agent:
-    """Owns every learned piece of GT-Mb-Mf and the order in which they are updated."""
+    """Owns every learned piece of GT-Mb-Mf and the order in which they are updated.
+
+    Networks, optimiser state, minibatches and the planner live on ``device`` (the config's
+    ``device`` unless given); the replay buffer, the action box (``low``/``high``), the
+    exploration noise and what ``act`` and ``actor_state`` return stay on the host.
+    """
 
     def __init__(self, obs_dim: int, act_dim: int, act_low: np.ndarray, act_high: np.ndarray,
-                 cfg: Config, seed: int = 0) -> None:
+                 cfg: Config, seed: int = 0, device: str | None = None) -> None:
         self.cfg, self.obs_dim, self.act_dim = cfg, obs_dim, act_dim
         self.algorithm = algorithm(cfg.schedule.algo)   # what to do in each stage
+        self.device = resolve_device(cfg.trainer.device if device is None else device)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
-        self.gen = torch.Generator().manual_seed(seed + 1)
+        # a torch.Generator is bound to one device: the planner samples where it plans
+        self.gen = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.low = torch.as_tensor(act_low, dtype=torch.float32)
         self.high = torch.as_tensor(act_high, dtype=torch.float32)
+        self.plan_low, self.plan_high = self.low.to(self.device), self.high.to(self.device)
         m, lc = cfg.model, cfg.learn
-        self.actor = Actor(obs_dim, act_dim, m.actor_hidden, self.low, self.high)
-        self.critic = Critic(obs_dim, act_dim, m.critic_hidden, lc.twin_critic)
+        # built on the host, then moved: the same seed gives the same initial weights anywhere
+        self.actor = Actor(obs_dim, act_dim, m.actor_hidden, self.low, self.high).to(self.device)
+        self.critic = Critic(obs_dim, act_dim, m.critic_hidden, lc.twin_critic).to(self.device)
         self.actor_t = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_t = copy.deepcopy(self.critic).requires_grad_(False)
-        self.model = WorldModel(obs_dim, act_dim, m.model_hidden, m.termination_head)
+        self.model = WorldModel(obs_dim, act_dim, m.model_hidden,
+                                m.termination_head).to(self.device)
         self.opt_actor = ddpg.adam(self.actor.parameters(), lc.actor_lr)
         self.opt_critic = ddpg.adam(self.critic.parameters(), lc.critic_lr)
         self.opt_model = ddpg.adam(self.model.parameters(), lc.model_lr)
@@ -70,12 +81,12 @@ class Agent:
         it) or mu(s); + noise when exploring."""
         if explore and self.random_phase():
             return self.random_action()
-        s = torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0)
+        s = torch.as_tensor(obs, dtype=torch.float32, device=self.device).unsqueeze(0)
         if self.algorithm.acts_with_planner:
             a = self.plan(s).action[0]
         else:
             a = self.actor(s)[0]
-        a = a.numpy()
+        a = a.cpu().numpy()
         if explore:
             return self.add_noise(a)
         return a.astype(np.float32)
@@ -88,7 +99,8 @@ class Agent:
     def plan(self, states: torch.Tensor):
         p = self.cfg.planner
         return plan(states, self.schedule.horizon, p.num_samples, self.model, self.actor,
-                    self.actor_t, self.critic_t, self.cfg.learn.gamma, self.low, self.high,
+                    self.actor_t, self.critic_t, self.cfg.learn.gamma, self.plan_low,
+                    self.plan_high,
                     p.terminal_value, p.include_policy, self.gen,
                     sampling=p.plan_sampling, noise=p.plan_noise)
 
@@ -113,7 +125,8 @@ class Agent:
             refresh_normalizers(self.model, self.buffer)
             for _ in range(lc.model_updates_per_step):
                 losses.update(model_step(self.model, self.opt_model,
-                                         self.buffer.sample(lc.batch_size, self.rng)))
+                                         self.buffer.sample(lc.batch_size, self.rng,
+                                                            self.device)))
         if not self.algorithm.learns_actor_critic(self.cfg.planner.terminal_value):
             self.last_losses = losses
             return losses
@@ -125,7 +138,7 @@ class Agent:
 
     def _actor_critic_step(self) -> dict[str, float]:
         lc, pc = self.cfg.learn, self.cfg.planner
-        batch = self.buffer.sample(lc.batch_size, self.rng)
+        batch = self.buffer.sample(lc.batch_size, self.rng, self.device)
         if self.algorithm.critic_target == "mve":
             target = ddpg.mve_target(batch, self.actor_t, self.critic_t, self.model, lc.gamma,
                                      lc.mve_horizon)
@@ -163,7 +176,8 @@ class Agent:
 
     # -- state ---------------------------------------------------------------------------
     def actor_state(self) -> dict[str, torch.Tensor]:
-        return {k: v.detach().clone() for k, v in self.actor.state_dict().items()}
+        """A host copy of the actor's weights (what goes on the wire), whatever the device."""
+        return {k: v.detach().to("cpu", copy=True) for k, v in self.actor.state_dict().items()}
 
     def state_dict(self) -> dict:
         nets = ("actor", "critic", "actor_t", "critic_t", "model",
@@ -175,7 +189,9 @@ class Agent:
             "counters": {"env_steps": self.env_steps, "updates": self.updates,
                          "critic_steps": self.critic_steps},
             "rng": {"numpy": self.rng.bit_generator.state, "planner": self.gen.get_state(),
-                    "torch": torch.get_rng_state()},
+                    "planner_device": self.gen.device.type, "torch": torch.get_rng_state(),
+                    **({"cuda": torch.cuda.get_rng_state(self.device)}
+                       if self.device.type == "cuda" else {})},
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -187,9 +203,16 @@ class Agent:
         self.env_steps = int(state["counters"]["env_steps"])
         self.updates = int(state["counters"]["updates"])
         self.critic_steps = int(state["counters"].get("critic_steps", self.updates))
-        self.rng.bit_generator.state = state["rng"]["numpy"]
-        self.gen.set_state(state["rng"]["planner"])
-        torch.set_rng_state(state["rng"]["torch"])
+        # Modules and optimisers copy onto this agent's device, so a checkpoint loads across
+        # devices. A generator's state only fits a generator of the same device type (CPU:
+        # Mersenne twister, CUDA: Philox): across devices the planner keeps its fresh seed.
+        rng = state["rng"]
+        self.rng.bit_generator.state = rng["numpy"]
+        if rng.get("planner_device", "cpu") == self.gen.device.type:
+            self.gen.set_state(rng["planner"])
+        torch.set_rng_state(rng["torch"])
+        if "cuda" in rng and self.device.type == "cuda":
+            torch.cuda.set_rng_state(rng["cuda"], self.device)
         for name, opt in LR_FIELDS.items():   # the config in force now decides learning rates
             for group in getattr(self, opt).param_groups:
                 group["lr"] = getattr(self.cfg.learn, name)

@@ -36,8 +36,9 @@ class RunningStats:
         n = max(self.n, 1)
         mean = self.sum / n
         var = np.maximum(self.sumsq / n - mean * mean, 0.0)
-        return torch.as_tensor(mean, dtype=torch.float32), torch.as_tensor(np.sqrt(var),
-                                                                           dtype=torch.float32)
+        # host tensors: the model's normalisers copy them onto its device
+        return (torch.as_tensor(mean, dtype=torch.float32, device="cpu"),
+                torch.as_tensor(np.sqrt(var), dtype=torch.float32, device="cpu"))
 
     def state_dict(self) -> dict:
         return {"n": self.n, "sum": torch.from_numpy(self.sum.copy()),
@@ -120,11 +121,20 @@ class ReplayBuffer:
     def reward_stats(self) -> RunningStats:
         return self.stats("reward_stats")
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+    def sample(self, batch_size: int, rng: np.random.Generator,
+               device: torch.device | str | None = None) -> Batch:
+        """A uniform minibatch (indices drawn from ``rng`` on the host, whatever the device).
+
+        Off the CPU the rows are gathered on the host into one block and copied in a single
+        transfer: a minibatch is a few kB to a few hundred kB, so one copy per sample costs
+        less than keeping a second, device-side buffer in step with every ``add``.
+        """
         idx = rng.integers(0, self.size, size=batch_size)
-        t = torch.from_numpy
-        return Batch(t(self.obs[idx]), t(self.action[idx]), t(self.reward[idx]),
-                     t(self.next_obs[idx]), t(self.terminated[idx]))
+        fields = (self.obs[idx], self.action[idx], self.reward[idx], self.next_obs[idx],
+                  self.terminated[idx])
+        if device is None or torch.device(device).type == "cpu":
+            return Batch(*(torch.from_numpy(f) for f in fields))
+        return Batch(*to_device(fields, device))
 
     def ordered(self) -> dict[str, np.ndarray]:
         """All held transitions, oldest first (for tests, bags and checkpoints)."""
@@ -148,3 +158,11 @@ class ReplayBuffer:
         for k, v in state["stats"].items():
             self._stats[k].load_state_dict(v)
         self._counted = self.added
+
+
+def to_device(arrays: tuple[np.ndarray, ...], device: torch.device | str
+              ) -> list[torch.Tensor]:
+    """float32 host arrays as tensors on ``device``, in one host-to-device copy."""
+    block = torch.from_numpy(np.concatenate([a.reshape(-1) for a in arrays]))
+    flat = block.to(device).split([a.size for a in arrays])
+    return [t.view(a.shape) for t, a in zip(flat, arrays)]

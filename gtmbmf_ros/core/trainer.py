@@ -19,6 +19,7 @@ import yaml
 from .agent import Agent
 from .checkpoint import load_checkpoint, save_checkpoint
 from .config import Config, load_config, to_dict
+from .device import resolve_device
 from .episodes import EVAL_SEED_OFFSET
 from .results import CsvLog, plot_learning_curve
 from .seeding import seed_everything
@@ -193,7 +194,12 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return 2
-    trainer = Trainer(cfg, args.out, args.prefill, args.quiet)
+    try:
+        resolve_device(cfg.trainer.device)   # a missing GPU is refused before anything is written
+        trainer = Trainer(cfg, args.out, args.prefill, args.quiet)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     p = trainer.train()
     print(f"done: {p.episode} episodes, {p.env_steps} env steps, best eval {p.best_eval:.1f}; "
           f"outputs in {trainer.out}/ (episodes.csv, evals.csv, curve.png, checkpoint.pt)")

@@ -91,7 +91,10 @@ class LearnerNode(Node):
         obs_dim, act_dim, low, high = env_spaces(env)
         env.close()
         self.dims = {"obs_dim": obs_dim, "act_dim": act_dim}
-        self.agent = Agent(obs_dim, act_dim, low, high, self.cfg, seed=tc.seed)
+        try:
+            self.agent = Agent(obs_dim, act_dim, low, high, self.cfg, seed=tc.seed)
+        except ValueError as exc:   # e.g. device=cuda on a machine without CUDA
+            raise SystemExit(f"learner: refusing to start: {exc}") from None
         self.lock = FairRLock()     # executor callbacks are never starved by training
         self.out = Path(tc.out_dir)
         self.out.mkdir(parents=True, exist_ok=True)
