@@ -5,8 +5,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .networks import Actor, Critic, WorldModel
+from .networks import Actor, Critic, StateValue, WorldModel
 from .replay_buffer import Batch
+from .rollout import imagined_return
 
 
 @torch.no_grad()
@@ -33,19 +34,11 @@ def mve_target(batch: Batch, actor_t: Actor, critic_t: Critic, model: WorldModel
                gamma: float, horizon: int) -> torch.Tensor:
     """Model-based value expansion: r + gamma [sum_k gamma^k r_hat_k + gamma^h Q'(s_h, mu'(s_h))].
 
-    The imagined rollout starts at the real s' and follows mu'; a predicted termination (if the
-    model has a termination head) stops both reward and bootstrap.
+    The imagined rollout starts at the real s' and follows mu'; a real termination masks the
+    whole expansion, a predicted one (termination head) stops both reward and bootstrap.
     """
-    s = batch.next_obs
-    alive = 1.0 - batch.terminated
-    ret = torch.zeros_like(batch.reward)
-    for k in range(horizon):
-        a = actor_t(s)
-        s, r, p_term = model.step(s, a)
-        ret = ret + (gamma ** k) * alive * r
-        if p_term is not None:
-            alive = alive * (p_term < 0.5).float()
-    ret = ret + (gamma ** horizon) * alive * critic_t.value(s, actor_t(s))
+    ret = imagined_return(model, batch.next_obs, gamma, horizon, policy=actor_t,
+                          value=StateValue(actor_t, critic_t), alive=1.0 - batch.terminated)
     return batch.reward + gamma * ret
 
 

@@ -1,6 +1,8 @@
 """The four function approximators of GT-Mb-Mf: actor mu, critic Q, dynamics f, reward r."""
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from torch import nn
 
@@ -58,6 +60,17 @@ class Critic(nn.Module):
         return torch.minimum(q1, q2)
 
 
+class StateValue:
+    """V(s) = Q(s, mu(s)) from an actor and a critic (the smaller head of a twin critic): the
+    bootstrap at the end of an imagined rollout, for the planner's score and the MVE target."""
+
+    def __init__(self, actor: Actor, critic: Critic) -> None:
+        self.actor, self.critic = actor, critic
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critic.value(obs, self.actor(obs))
+
+
 class Normalizer(nn.Module):
     """Fixed affine (x - mean) / std, refreshed from replay-buffer statistics.
 
@@ -78,6 +91,14 @@ class Normalizer(nn.Module):
 
     def inverse(self, x: torch.Tensor) -> torch.Tensor:
         return x * self.std + self.mean
+
+
+class ModelStep(NamedTuple):
+    """One predicted transition, in environment units; ``p_term`` is None without a head."""
+
+    next_obs: torch.Tensor
+    reward: torch.Tensor
+    p_term: torch.Tensor | None
 
 
 class WorldModel(nn.Module):
@@ -101,11 +122,22 @@ class WorldModel(nn.Module):
     def features(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self.in_norm(torch.cat([obs, act], -1))
 
-    def step(self, obs: torch.Tensor, act: torch.Tensor
-             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-        """Predicted (next_obs, reward, P(terminated) or None), in environment units."""
+    def step(self, obs: torch.Tensor, act: torch.Tensor) -> ModelStep:
+        """Next state, reward and P(terminated) from one shared input normalisation."""
         x = self.features(obs, act)
-        next_obs = obs + self.delta_norm.inverse(self.dynamics(x))
-        reward = self.reward_norm.inverse(self.reward(x)).squeeze(-1)
-        p_term = torch.sigmoid(self.termination(x)).squeeze(-1) if self.termination else None
-        return next_obs, reward, p_term
+        return ModelStep(self._next_obs(obs, x), self._reward(x), self._p_term(x))
+
+    def next_obs(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        """The next state alone (a policy rollout that needs no reward)."""
+        return self._next_obs(obs, self.features(obs, act))
+
+    def _next_obs(self, obs: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        return obs + self.delta_norm.inverse(self.dynamics(x))
+
+    def _reward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.reward_norm.inverse(self.reward(x)).squeeze(-1)
+
+    def _p_term(self, x: torch.Tensor) -> torch.Tensor | None:
+        if self.termination is None:
+            return None
+        return torch.sigmoid(self.termination(x)).squeeze(-1)
