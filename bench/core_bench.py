@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median, run_training, steps_to  # noqa: E402
 
 from gtmbmf_ros.core.networks import Actor, Critic, WorldModel  # noqa: E402
-from gtmbmf_ros.core.planner import plan  # noqa: E402
+from gtmbmf_ros.core.planner import PlannerSettings, plan  # noqa: E402
 
 METHODS = {"gtmbmf": {"algo": "gtmbmf"}, "ddpg": {"algo": "ddpg"}}
 
@@ -29,10 +29,11 @@ def planner_ms(k: int, horizon: int = 5, batch: int = 64, reps: int = 20) -> flo
     actor, critic = Actor(3, 1, [256, 256], low, high), Critic(3, 1, [256, 256])
     model = WorldModel(3, 1, [128])
     s = torch.randn(batch, 3)
-    plan(s, horizon, k, model, actor, actor, critic, 0.99, low, high)   # warm-up
+    settings = PlannerSettings(horizon, k, 0.99, low, high)
+    plan(s, settings, model, actor, actor, critic)   # warm-up
     t0 = time.perf_counter()
     for _ in range(reps):
-        plan(s, horizon, k, model, actor, actor, critic, 0.99, low, high)
+        plan(s, settings, model, actor, actor, critic)
     return (time.perf_counter() - t0) / reps * 1000
 
 

@@ -256,7 +256,7 @@ def test_policy_delay_updates_actor_and_targets_every_nth_critic_step():
 
 
 def test_planner_terminal_value_uses_the_smaller_twin_head():
-    from gtmbmf_ros.core.networks import Actor, Critic
+    from gtmbmf_ros.core.networks import Actor, Critic, StateValue
     from gtmbmf_ros.core.planner import sample_sequences, score_sequences
     torch.manual_seed(0)
     model, actor = WorldModel(3, 1, [16]), Actor(3, 1, [16], [-1.0], [1.0])
@@ -265,6 +265,6 @@ def test_planner_terminal_value_uses_the_smaller_twin_head():
         critic.net2[-1].bias.fill_(-1000.0)        # head 2 is far below head 1 everywhere
     s = torch.randn(4, 3)
     seqs = sample_sequences(4, 8, 2, torch.tensor([-1.0]), torch.tensor([1.0]))
-    diff = (score_sequences(s, seqs, model, actor, critic, 0.9, True)
-            - score_sequences(s, seqs, model, actor, critic, 0.9, False))
+    diff = (score_sequences(s, seqs, model, 0.9, StateValue(actor, critic))
+            - score_sequences(s, seqs, model, 0.9, None))
     assert (diff < -0.81 * 900).all()               # gamma^H x (about -1000)

@@ -16,7 +16,7 @@ from . import ddpg
 from .config import Config, spec_by_name
 from .model_learning import model_step, refresh_normalizers
 from .networks import Actor, Critic, WorldModel
-from .planner import plan
+from .planner import PlannerSettings, PlanResult, plan
 from .replay_buffer import ReplayBuffer
 from .schedule import FINETUNE, PRETRAIN, Schedule
 
@@ -82,12 +82,12 @@ class Agent:
         noise = self.rng.normal(0.0, self.cfg.learn.exploration_noise, a.shape) * half
         return np.clip(a + noise, self.low.numpy(), self.high.numpy()).astype(np.float32)
 
-    def plan(self, states: torch.Tensor):
-        p = self.cfg.planner
-        return plan(states, self.schedule.horizon, p.num_samples, self.model, self.actor,
-                    self.actor_t, self.critic_t, self.cfg.learn.gamma, self.low, self.high,
-                    p.terminal_value, p.include_policy, self.gen,
-                    sampling=p.plan_sampling, noise=p.plan_noise)
+    def plan(self, states: torch.Tensor) -> PlanResult:
+        """The planner at the live horizon and planner settings."""
+        settings = PlannerSettings.from_config(self.cfg, self.schedule.horizon, self.low,
+                                               self.high)
+        return plan(states, settings, self.model, self.actor, self.actor_t, self.critic_t,
+                    self.gen)
 
     # -- learning ------------------------------------------------------------------------
     def observe(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
