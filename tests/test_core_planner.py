@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 import torch
 
+from gtmbmf_ros.core import ddpg as ddpg_module
 from gtmbmf_ros.core.ddpg import mve_target
 
 from gtmbmf_ros.core.networks import Actor, Critic, StateValue, WorldModel
 from gtmbmf_ros.core.planner import (PlannerSettings, plan, policy_sequence, sample_sequences,
                                      score_sequences)
 from gtmbmf_ros.core.replay_buffer import Batch
-from gtmbmf_ros.core.rollout import imagined_return, policy_actions
+from gtmbmf_ros.core.rollout import imagine, imagine_fast, imagined_return, policy_actions
 
 OBS, ACT, GAMMA = 3, 2, 0.9
 LOW, HIGH = (-2.0, -1.0), (2.0, 1.0)
@@ -195,15 +196,122 @@ def test_settings_are_frozen_plain_data_built_from_the_config():
         st.horizon = 3
 
 
-@pytest.mark.parametrize("sampling", ["uniform", "policy", "mixed"])
-def test_planner_creates_every_tensor_on_the_states_device(nets, sampling):
+@pytest.mark.parametrize("sampling,precision", [("uniform", "exact"), ("policy", "exact"),
+                                                ("mixed", "exact"), ("mixed", "fast")])
+def test_planner_creates_every_tensor_on_the_states_device(nets, sampling, precision):
     # the "meta" device stands in for a GPU: a tensor made on the CPU inside the planner
     # would meet meta tensors and raise
     actor, actor_t, critic, model, *_ = nets
     nets_meta = [copy.deepcopy(m).to("meta") for m in (model, actor, actor_t, critic)]
     s = torch.randn(4, OBS, device="meta")
-    out = plan(s, settings(3, 8, sampling=sampling, include_policy=True, keep_samples=True),
-               *nets_meta)
+    out = plan(s, settings(3, 8, sampling=sampling, include_policy=True, keep_samples=True,
+                           precision=precision), *nets_meta)
     assert out.action.device.type == "meta" and out.action.shape == (4, ACT)
     assert out.scores.shape == (4, 8) and out.best_score.device.type == "meta"
     assert plan(s, settings(0, 8), *nets_meta).best_score.device.type == "meta"
+
+
+# -- the fast paths: fused first layers, chunked rows, folded feature-major model ------------
+def _trained_looking(model, obs_dim):
+    """Non-trivial normalisers, so folding them into the weights is actually exercised."""
+    g = torch.Generator().manual_seed(7)
+    d = model.in_norm.mean.shape[0]
+    model.in_norm.set(torch.randn(d, generator=g), torch.rand(d, generator=g) + 0.3)
+    model.delta_norm.set(torch.randn(obs_dim, generator=g) * 0.1,
+                         torch.rand(obs_dim, generator=g) * 0.2 + 0.05)
+    model.reward_norm.set(torch.tensor([-2.0]), torch.tensor([1.5]))
+    return model
+
+
+@pytest.mark.parametrize("hidden,term", [([16], False), ([16], True), ([12, 12], True)])
+def test_fused_and_chunked_rollouts_equal_the_reference_to_the_bit(hidden, term):
+    torch.manual_seed(0)
+    model = _trained_looking(WorldModel(OBS, ACT, hidden, termination_head=term), OBS)
+    s, a = torch.randn(300, OBS), torch.randn(300, ACT)
+    ref, fused = model.step(s, a), model.rollout_step()(s, a)
+    assert torch.equal(ref.next_obs, fused.next_obs) and torch.equal(ref.reward, fused.reward)
+    assert (ref.p_term is None) == (not term) and (not term or torch.equal(ref.p_term,
+                                                                           fused.p_term))
+    actor, critic = Actor(OBS, ACT, [16], LOW, HIGH), Critic(OBS, ACT, [16])
+    acts = torch.rand(300, 4, ACT) * 2 - 1
+    one = imagined_return(model, s, GAMMA, 4, actions=acts, value=StateValue(actor, critic),
+                          rows=10**6)
+    chunked = imagined_return(model, s, GAMMA, 4, actions=acts,
+                              value=StateValue(actor, critic), rows=64)
+    assert torch.equal(one, chunked)
+
+
+@pytest.mark.parametrize("hidden,term", [([16], False), ([16], True), ([12, 12], True)])
+def test_feature_major_rollout_is_the_same_function(hidden, term):
+    torch.manual_seed(0)
+    model = _trained_looking(WorldModel(OBS, ACT, hidden, termination_head=term), OBS)
+    s, acts = torch.randn(300, OBS), torch.rand(300, 5, ACT) * 2 - 1
+    ref = imagine(model, s, GAMMA, 5, actions=acts)
+    fast = imagine_fast(model, s, GAMMA, 5, acts, rows=128)
+    assert torch.allclose(fast.reward, ref.reward, rtol=1e-5, atol=1e-5)
+    assert torch.allclose(fast.last_obs, ref.last_obs, rtol=1e-5, atol=1e-5)
+    assert torch.equal(fast.alive, ref.alive)
+    assert not term or 0 < ref.alive.sum() < 300     # some rollouts predicted to terminate
+
+
+def test_fast_scores_equal_exact_ones_up_to_rounding(nets):
+    actor, actor_t, critic, model, low, high = nets
+    _trained_looking(model, OBS)
+    s = torch.randn(6, OBS)
+    seqs = sample_sequences(6, 64, 3, low, high, torch.Generator().manual_seed(0))
+    for value in (StateValue(actor_t, critic), None):
+        exact = score_sequences(s, seqs, model, GAMMA, value)
+        fast = score_sequences(s, seqs, model, GAMMA, value, fast=True)
+        assert torch.allclose(fast, exact, rtol=1e-5, atol=1e-5)
+        assert torch.equal(fast.argmax(1), exact.argmax(1))
+
+
+def test_plan_precision_fast_gives_the_exact_labels_on_a_plain_problem(nets):
+    actor, actor_t, critic, model, *_ = nets
+    _trained_looking(model, OBS)
+    s = torch.randn(16, OBS)
+    labels = {}
+    for precision in ("exact", "fast"):
+        out = plan(s, settings(4, 64, sampling="mixed", precision=precision), model, actor,
+                   actor_t, critic, torch.Generator().manual_seed(1))
+        labels[precision] = out.action
+    assert torch.equal(labels["exact"], labels["fast"])
+
+
+# -- the agent's use of the planner ----------------------------------------------------------
+@pytest.mark.parametrize("plan_every,plans_per_step", [(1, 4), (2, 2), (4, 1), (3, 2)])
+def test_plan_every_shares_labels_within_an_env_step(plan_every, plans_per_step, monkeypatch):
+    from gtmbmf_ros.core.agent import Agent
+    from gtmbmf_ros.core.config import Config
+    cfg = Config()
+    cfg.model.actor_hidden = cfg.model.critic_hidden = [16]
+    cfg.model.model_hidden = [16]
+    cfg.learn.batch_size, cfg.learn.learning_starts, cfg.learn.updates_per_step = 32, 32, 4
+    cfg.planner.num_samples, cfg.planner.plan_batch = 8, 8
+    cfg.planner.plan_every = plan_every
+    agent = Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), cfg, 0)
+    rng = np.random.default_rng(0)
+    for _ in range(64):
+        o = rng.normal(size=3).astype(np.float32)
+        agent.observe(o, np.zeros(1, np.float32), 0.0, o, False, False)
+    agent.schedule.set(stage=2, horizon=2)
+    planned, fitted = [], []
+    plan_fn, step_fn = agent.plan, ddpg_module.imitation_step
+
+    def spy_plan(states):
+        planned.append(states)
+        return plan_fn(states)
+
+    def spy_step(actor, opt, states, labels):
+        fitted.append((states, labels))
+        return step_fn(actor, opt, states, labels)
+
+    agent.plan = spy_plan
+    monkeypatch.setattr(ddpg_module, "imitation_step", spy_step)
+    for step in range(2):
+        agent.update()
+        assert len(planned) == plans_per_step * (step + 1)        # never across env steps
+    assert len(fitted) == 8
+    for i, (states, labels) in enumerate(fitted[:4]):             # one env step's updates
+        first = fitted[i - i % plan_every]
+        assert states is first[0] and labels is first[1]

@@ -49,6 +49,8 @@ class Agent:
         self.updates = 0
         self.critic_steps = 0     # policy_delay counts these
         self.last_losses: dict[str, float] = {}
+        self._labels: tuple[torch.Tensor, torch.Tensor] | None = None   # plan_every sharing
+        self._label_uses = 0
 
     # -- acting --------------------------------------------------------------------------
     @property
@@ -108,6 +110,7 @@ class Agent:
         if len(self.buffer) < max(lc.learning_starts, 1):
             return {}
         losses: dict[str, float] = {}
+        self._labels, self._label_uses = None, 0     # labels are shared within one env step
         if self.uses_model() and lc.model_updates_per_step > 0:
             refresh_normalizers(self.model, self.buffer)
             for _ in range(lc.model_updates_per_step):
@@ -136,8 +139,11 @@ class Agent:
         if self.critic_steps % lc.policy_delay:
             return out
         if self.schedule.imitating:
-            states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
-            labels = self.plan(states).action
+            if self._labels is None or self._label_uses % pc.plan_every == 0:
+                states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
+                self._labels = (states, self.plan(states).action)
+            self._label_uses += 1
+            states, labels = self._labels
             out["imitation_loss"] = ddpg.imitation_step(self.actor, self.opt_actor, states,
                                                         labels)
         else:

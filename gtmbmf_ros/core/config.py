@@ -27,6 +27,7 @@ def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = Non
 
 ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
 PLAN_SAMPLING = ("uniform", "policy", "mixed")
+PLAN_PRECISION = ("exact", "fast")
 
 
 @dataclass
@@ -95,6 +96,15 @@ class PlannerConfig:
                              "fraction of the half action range.", 0.0, 10.0)
     plan_batch: int = knob(0, "Start states labelled per imitation update (0: the whole "
                            "minibatch).", 0, 65536)
+    plan_every: int = knob(1, "Imitation: one planner call labels this many consecutive "
+                           "actor updates of an env step, which all fit the same plan_batch "
+                           "states and labels (1: fresh labels for every update, as in the "
+                           "paper; updates_per_step: one planner call per env step).", 1, 64)
+    plan_precision: str = knob("exact", "exact: the planner's reference float32 arithmetic, "
+                               "reproducible to the bit; fast: the same scores up to float "
+                               "rounding from a model rollout with the normalisers folded "
+                               "into the weights, about 2.5x cheaper (labels can differ only "
+                               "between sequences tied to ~1e-6).", choices=PLAN_PRECISION)
 
 
 @dataclass

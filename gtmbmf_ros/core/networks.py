@@ -141,3 +141,108 @@ class WorldModel(nn.Module):
         if self.termination is None:
             return None
         return torch.sigmoid(self.termination(x)).squeeze(-1)
+
+    def heads(self) -> list[nn.Sequential]:
+        """The nets that read the shared features: dynamics, reward (, termination)."""
+        return [n for n in (self.dynamics, self.reward, self.termination) if n is not None]
+
+    @torch.no_grad()
+    def rollout_step(self) -> "FusedStep":
+        """``step`` for a rollout under frozen weights, at a fraction of its cost."""
+        return FusedStep(self)
+
+    @torch.no_grad()
+    def feature_major(self) -> "FeatureMajorStep":
+        """A faster step for long rollouts, equal to ``step`` up to float rounding."""
+        return FeatureMajorStep(self)
+
+
+class FusedStep:
+    """``WorldModel.step`` with the first layers of its heads run as one wider layer.
+
+    A rollout's cost is in the first layers (K = S + A inputs, a few hundred outputs for
+    thousands of rows) and in allocating their [N, hidden] outputs; here one matmul writes all
+    heads' hidden units into a buffer reused at every step, activated in place. The weights are
+    concatenated once per rollout (checkpoints keep the three separate nets), and every output
+    equals ``step``'s to the bit (each hidden unit is the same dot product; tests check it).
+    Only for inference: the buffer is overwritten at the next call.
+    """
+
+    def __init__(self, model: WorldModel) -> None:
+        self.model = model
+        self.nets = model.heads()
+        firsts = [n[0] for n in self.nets]
+        self.weight_t = torch.cat([f.weight for f in firsts]).t()
+        self.bias = torch.cat([f.bias for f in firsts])
+        bounds = torch.tensor([0] + [f.out_features for f in firsts]).cumsum(0).tolist()
+        self.slices = [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+        self.hidden: torch.Tensor | None = None
+
+    def __call__(self, obs: torch.Tensor, act: torch.Tensor) -> ModelStep:
+        m = self.model
+        x = m.features(obs, act)
+        if self.hidden is None or self.hidden.shape[0] != x.shape[0] \
+                or self.hidden.device != x.device or self.hidden.dtype != x.dtype:
+            self.hidden = torch.empty(x.shape[0], self.bias.shape[0], dtype=x.dtype,
+                                      device=x.device)
+        h = torch.addmm(self.bias, x, self.weight_t, out=self.hidden).relu_()
+        outs = []
+        for net, sl in zip(self.nets, self.slices):
+            y = h[:, sl]
+            for layer in net[2:]:
+                y = layer(y)
+            outs.append(y)
+        next_obs = obs + m.delta_norm.inverse(outs[0])
+        reward = m.reward_norm.inverse(outs[1]).squeeze(-1)
+        p_term = torch.sigmoid(outs[2]).squeeze(-1) if len(outs) > 2 else None
+        return ModelStep(next_obs, reward, p_term)
+
+
+class FeatureMajorStep:
+    """``WorldModel.step`` on feature-major inputs ([S + A, N]) with the normalisers folded into
+    the weights: the same function, rounded differently.
+
+    Feature-major, a layer is W [out, in] @ X [in, N]: N, the long dimension, is contiguous,
+    which is where the matmul kernels are fast for the model's thin layers (4 inputs, 3 or 1
+    outputs), and a head's hidden units are a contiguous block of rows of the fused first
+    layer. Folding (x - m) / s into the first layer and y * s + m into the last ones removes
+    four elementwise passes per step. The termination head returns its logit: P >= 0.5 is
+    logit >= 0.
+    """
+
+    def __init__(self, model: WorldModel) -> None:
+        nets = model.heads()
+        firsts = [n[0] for n in nets]
+        w = torch.cat([f.weight for f in firsts]) / model.in_norm.std
+        self.w1, self.b1 = w, (torch.cat([f.bias for f in firsts]) - w @ model.in_norm.mean
+                               ).unsqueeze(1)
+        self.width = self.b1.shape[0]
+        outs = [model.delta_norm, model.reward_norm, None]
+        self.heads: list[tuple[slice, list[tuple[torch.Tensor, torch.Tensor]]]] = []
+        lo = 0
+        for net, first, norm in zip(nets, firsts, outs):
+            layers = [(m.weight, m.bias.unsqueeze(1)) for m in list(net)[2:]
+                      if isinstance(m, nn.Linear)]
+            if norm is not None:
+                w_last, b_last = layers[-1]
+                scale, shift = norm.std.unsqueeze(1), norm.mean.unsqueeze(1)
+                layers[-1] = (w_last * scale, b_last * scale + shift)
+            self.heads.append((slice(lo, lo + first.out_features), layers))
+            lo += first.out_features
+
+    def hidden_buffer(self, rows: int, like: torch.Tensor) -> torch.Tensor:
+        return torch.empty(self.width, rows, dtype=like.dtype, device=like.device)
+
+    def __call__(self, x: torch.Tensor, hidden: torch.Tensor) -> list[torch.Tensor]:
+        """[delta [S, N], reward [1, N] (, termination logit [1, N])] for x = [s; a] [S + A, N];
+        ``hidden`` is a [width, N] scratch buffer."""
+        h = torch.addmm(self.b1, self.w1, x, out=hidden).relu_()
+        outs = []
+        for rows, layers in self.heads:
+            y = h[rows]
+            for i, (w, b) in enumerate(layers):
+                y = torch.addmm(b, w, y)
+                if i < len(layers) - 1:
+                    y = y.relu_()
+            outs.append(y)
+        return outs

@@ -17,9 +17,9 @@ from typing import Sequence
 
 import torch
 
-from .config import PLAN_SAMPLING, Config
+from .config import PLAN_PRECISION, PLAN_SAMPLING, Config
 from .networks import Actor, Critic, StateValue, WorldModel
-from .rollout import imagined_return, policy_actions
+from .rollout import imagine, imagine_fast, policy_actions
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,11 @@ class PlannerSettings:
     own rollout added as sample 0 when ``include_policy``); ``"policy"`` samples K Gaussian
     perturbations (std ``noise`` x the half action range) of the online actor's model
     rollout, sample 0 unperturbed; ``"mixed"``: half of K such perturbations, half uniform.
-    ``keep_samples`` returns every sequence and score (tests, diagnostics).
+    ``precision="fast"`` rolls the model out feature-major with its normalisers folded into
+    the weights (``WorldModel.feature_major``): the same scores up to float rounding, so a
+    label can differ from ``"exact"`` (the reference, reproducible to the bit) only between
+    sequences whose scores tie to about 1e-6. ``keep_samples`` returns every sequence and
+    score (tests, diagnostics).
     """
 
     horizon: int
@@ -42,6 +46,7 @@ class PlannerSettings:
     include_policy: bool = False
     sampling: str = "uniform"
     noise: float = 0.3
+    precision: str = "exact"
     keep_samples: bool = False
 
     def __post_init__(self) -> None:
@@ -50,6 +55,8 @@ class PlannerSettings:
         object.__setattr__(self, "action_high", tuple(float(v) for v in self.action_high))
         if self.sampling not in PLAN_SAMPLING:
             raise ValueError(f"unknown planner sampling {self.sampling!r}")
+        if self.precision not in PLAN_PRECISION:
+            raise ValueError(f"unknown planner precision {self.precision!r}")
         if self.horizon < 0 or self.num_samples < 1:
             raise ValueError(f"planner needs horizon >= 0 and num_samples >= 1, got "
                              f"{self.horizon} and {self.num_samples}")
@@ -63,7 +70,7 @@ class PlannerSettings:
         return cls(horizon=horizon, num_samples=p.num_samples, gamma=cfg.learn.gamma,
                    action_low=action_low, action_high=action_high,
                    terminal_value=p.terminal_value, include_policy=p.include_policy,
-                   sampling=p.plan_sampling, noise=p.plan_noise)
+                   sampling=p.plan_sampling, noise=p.plan_noise, precision=p.plan_precision)
 
 
 @dataclass
@@ -86,14 +93,17 @@ def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: 
 
 @torch.no_grad()
 def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldModel,
-                    gamma: float, value: StateValue | None) -> torch.Tensor:
+                    gamma: float, value: StateValue | None, fast: bool = False) -> torch.Tensor:
     """Scores [B, K] of action sequences [B, K, H, A] rolled out from states [B, S];
-    ``value`` None scores without the terminal bootstrap."""
+    ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast"."""
     b, k, horizon, a_dim = sequences.shape
     s = states.unsqueeze(1).expand(b, k, states.shape[-1]).reshape(b * k, -1)
-    score = imagined_return(model, s, gamma, horizon,
-                            actions=sequences.reshape(b * k, horizon, a_dim), value=value)
-    return score.view(b, k)
+    acts = sequences.reshape(b * k, horizon, a_dim)
+    if fast:
+        roll = imagine_fast(model, s, gamma, horizon, acts, value)
+    else:
+        roll = imagine(model, s, gamma, horizon, actions=acts, value=value)
+    return roll.total(gamma, horizon).view(b, k)
 
 
 @torch.no_grad()
@@ -144,7 +154,7 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
         if st.include_policy:
             seqs[:, :1] = policy_sequence(states, st.horizon, model, actor_t)
     value = StateValue(actor_t, critic_t) if st.terminal_value else None
-    scores = score_sequences(states, seqs, model, st.gamma, value)
+    scores = score_sequences(states, seqs, model, st.gamma, value, st.precision == "fast")
     best_score, best = scores.max(1)
     action = seqs[torch.arange(n, device=states.device), best, 0]
     return PlanResult(action, best_score, scores if st.keep_samples else None,
