@@ -1,0 +1,248 @@
+"""Issue-16 bench: the cost of GT-Mb-Mf's imitation stage, old config vs new, in one process.
+
+    .venv/bin/python bench/imitation_speed.py [--steps 6] [--rounds 2] [--horizons 10,7,4,1]
+        [--baseline-rev c842707] [--labels 40]
+
+Every variant starts from the same agent state (the shipped pendulum config after its 400
+pre-training steps, trained here once) and then runs real imitation-stage env steps (act, env
+step, observe, update; no evaluation) at each horizon of ``--horizons``. Variants take turns
+for ``--steps`` env steps per horizon per round, so machine load hits all of them alike.
+Env steps/s is given from thread CPU time (what this process got: the robust figure on a
+shared machine) and from wall-clock time; the stage-wide figure weights every horizon equally,
+as the schedule does (H drops by 1 every E_rd episodes).
+
+"today" is the shipped config on the planner of ``--baseline-rev`` (read with git show and
+called the way that revision's Agent.plan called it); every other variant runs this tree's
+code. In the same run: the one-thread float32 matmul peak (256x256x256) and each variant's
+planner GFLOP/s (the FLOPs of its rollouts and terminal values over the CPU time of its
+planner calls). ``--labels N``: on N imitation plans (H 10 down to 1) of the new config, how
+often precision=fast picks the same label as precision=exact.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import statistics
+import subprocess
+import sys
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from gtmbmf_ros.core.agent import Agent  # noqa: E402
+from gtmbmf_ros.core.config import Config, load_config  # noqa: E402
+from gtmbmf_ros.core.planner import PlannerSettings, plan  # noqa: E402
+from gtmbmf_ros.core.trainer import env_spaces  # noqa: E402
+from gtmbmf_ros.envs import make_env  # noqa: E402
+
+CONFIG = str(ROOT / "config" / "pendulum.yaml")
+# what the shipped pendulum config was before issue 16 (the knobs this bench varies)
+TODAY = {"num_samples": 128, "plan_batch": 64, "plan_every": 1, "plan_precision": "exact"}
+VARIANTS = {
+    "today (c842707 planner)": {**TODAY},
+    "today's config, this code": {**TODAY},
+    "plan_every 4": {**TODAY, "plan_every": 4},
+    "precision fast": {**TODAY, "plan_precision": "fast"},
+    "new: plan_every 4 + fast": {**TODAY, "plan_every": 4, "plan_precision": "fast"},
+}
+BASELINE = "today (c842707 planner)"
+
+
+def old_planner(rev: str) -> types.ModuleType | None:
+    """The planner module of ``rev``, run against this tree's networks (same math)."""
+    try:
+        src = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:gtmbmf_ros/core/planner.py"],
+                             capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"no baseline planner at {rev} ({exc}); 'today' runs on this code", flush=True)
+        return None
+    mod = types.ModuleType(f"gtmbmf_ros.core._planner_{rev}")
+    mod.__package__ = "gtmbmf_ros.core"
+    exec(compile(src, f"{rev}:planner.py", "exec"), mod.__dict__)
+    return mod
+
+
+def linear_flops(net: nn.Module) -> int:
+    """Multiply-adds x 2 of one row through every Linear of ``net``."""
+    return sum(2 * m.in_features * m.out_features for m in net.modules()
+               if isinstance(m, nn.Linear))
+
+
+def plan_flops(agent: Agent, states: int) -> float:
+    """float32 FLOPs of one planner call on ``states`` start states (rollouts, terminal value,
+    the policy's own rollout for policy/mixed sampling)."""
+    p, h = agent.cfg.planner, agent.schedule.horizon
+    rows = states * p.num_samples
+    model = sum(linear_flops(n) for n in agent.model.heads())
+    value = linear_flops(agent.actor_t) + linear_flops(agent.critic_t)
+    policy = states * h * (linear_flops(agent.actor) + linear_flops(agent.model.dynamics))
+    return rows * (h * model + (value if p.terminal_value else 0)) + policy
+
+
+class Run:
+    """One variant: its own agent, env and timers."""
+
+    def __init__(self, name: str, cfg: Config, state: dict, old: types.ModuleType | None):
+        self.name, self.cfg = name, cfg
+        self.env = make_env(cfg.trainer.env_id, seed=0)
+        self.agent = Agent(*env_spaces(self.env), cfg, seed=0)
+        self.agent.load_state_dict(copy.deepcopy(state))
+        self.obs, _ = self.env.reset(seed=1)
+        self.cpu: dict[int, float] = {}
+        self.wall: dict[int, float] = {}
+        self.steps: dict[int, int] = {}
+        self.plan_cpu = self.plan_flops = 0.0
+        self.plans = 0
+        planner = self.agent.plan
+        if old is not None:
+            a = self.agent
+
+            def planner(states):
+                pc = a.cfg.planner
+                return old.plan(states, a.schedule.horizon, pc.num_samples, a.model, a.actor,
+                                a.actor_t, a.critic_t, a.cfg.learn.gamma, a.low, a.high,
+                                pc.terminal_value, pc.include_policy, a.gen,
+                                sampling=pc.plan_sampling, noise=pc.plan_noise)
+
+        def timed(states, _planner=planner):
+            t0 = time.thread_time()
+            out = _planner(states)
+            self.plan_cpu += time.thread_time() - t0
+            self.plan_flops += plan_flops(self.agent, states.shape[0])
+            self.plans += 1
+            return out
+
+        self.agent.plan = timed
+
+    def run(self, horizon: int, steps: int) -> None:
+        agent = self.agent
+        agent.schedule.set(stage=2, horizon=horizon)
+        c0, w0 = time.thread_time(), time.perf_counter()
+        for _ in range(steps):
+            action = agent.act(self.obs, explore=True)
+            nxt, r, term, trunc, _ = self.env.step(action)
+            agent.observe(self.obs, action, float(r), nxt, bool(term), bool(trunc))
+            agent.update()
+            self.obs = nxt if not (term or trunc) else self.env.reset()[0]
+        self.cpu[horizon] = self.cpu.get(horizon, 0.0) + time.thread_time() - c0
+        self.wall[horizon] = self.wall.get(horizon, 0.0) + time.perf_counter() - w0
+        self.steps[horizon] = self.steps.get(horizon, 0) + steps
+
+    def stage_rate(self, clock: dict[int, float]) -> float:
+        """Env steps/s over a stage that spends equally many steps at every horizon."""
+        return len(clock) / sum(clock[h] / self.steps[h] for h in clock)
+
+
+def matmul_peak(n: int = 256, reps: int = 200) -> float:
+    """GFLOP/s of an n x n x n float32 matmul on this thread (best of 5, CPU time)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    a @ b
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.thread_time()
+        for _ in range(reps):
+            a @ b
+        best = min(best, (time.thread_time() - t0) / reps)
+    return 2 * n ** 3 / best / 1e9
+
+
+def pretrained_state(cfg: Config) -> dict:
+    """The agent after the config's stage 1 (random steps, then DDPG), as the trainer runs it."""
+    env = make_env(cfg.trainer.env_id, seed=0)
+    agent = Agent(*env_spaces(env), cfg, seed=0)
+    obs, _ = env.reset(seed=0)
+    episode_steps = 0
+    while agent.schedule.stage == 1:
+        action = agent.act(obs, explore=True)
+        nxt, r, term, trunc, _ = env.step(action)
+        agent.observe(obs, action, float(r), nxt, bool(term), bool(trunc))
+        agent.update()
+        obs, episode_steps = nxt, episode_steps + 1
+        if term or trunc:
+            agent.end_episode()
+            obs, _ = env.reset(seed=agent.schedule.episode)
+    return agent.state_dict()
+
+
+def label_agreement(cfg: Config, state: dict, plans: int) -> None:
+    """precision=fast vs exact on the same sampled sequences of real imitation plans."""
+    env = make_env(cfg.trainer.env_id, seed=0)
+    agent = Agent(*env_spaces(env), cfg, seed=0)
+    agent.load_state_dict(copy.deepcopy(state))
+    rng = np.random.default_rng(0)
+    same = total = 0
+    diffs = []
+    for i in range(plans):
+        h = 10 - i * 10 // plans
+        states = agent.buffer.sample(cfg.planner.plan_batch, rng).obs
+        st = PlannerSettings.from_config(cfg, h, agent.low, agent.high)
+        g = agent.gen.get_state()
+        exact = plan(states, st, agent.model, agent.actor, agent.actor_t, agent.critic_t,
+                     agent.gen)
+        agent.gen.set_state(g)
+        fast = plan(states, PlannerSettings(**{**vars(st), "precision": "fast"}), agent.model,
+                    agent.actor, agent.actor_t, agent.critic_t, agent.gen)
+        same += int((exact.action == fast.action).all(1).sum())
+        total += states.shape[0]
+        diffs.append(float((exact.best_score - fast.best_score).abs().max()))
+    print(f"labels: precision=fast picked the exact label for {same} of {total} start states "
+          f"({plans} plans, H 10..1); largest |best-score difference| {max(diffs):.2e}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=6, help="env steps per horizon per round")
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--horizons", default="10,7,4,1")
+    ap.add_argument("--baseline-rev", default="c842707")
+    ap.add_argument("--labels", type=int, default=0, help="plans for the label check")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    horizons = [int(h) for h in args.horizons.split(",")]
+    base = load_config(CONFIG, {**TODAY, "seed": 0})
+    t0 = time.perf_counter()
+    state = pretrained_state(base)
+    print(f"stage 1 trained once ({time.perf_counter() - t0:.0f} s wall)", flush=True)
+    if args.labels:
+        label_agreement(load_config(CONFIG, VARIANTS["new: plan_every 4 + fast"]), state,
+                        args.labels)
+    old = old_planner(args.baseline_rev)
+    runs = [Run(name, load_config(CONFIG, over), state, old if name == BASELINE else None)
+            for name, over in VARIANTS.items()]
+    peaks = []
+    for r in range(args.rounds):
+        for h in horizons:
+            for run in runs:
+                run.run(h, args.steps)
+        peaks.append(matmul_peak())
+        print(f"round {r + 1}/{args.rounds} done ({time.perf_counter() - t0:.0f} s wall)",
+              flush=True)
+    ref = next(r for r in runs if r.name == BASELINE)
+    print(f"\nimitation stage, shipped pendulum config, horizons {horizons}, "
+          f"{args.rounds} x {args.steps} env steps per horizon per variant, 1 thread")
+    print("| variant | env steps/s (CPU) | x today | env steps/s (wall) | x today | "
+          "planner calls per env step | planner ms (CPU) | planner GFLOP/s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for run in runs:
+        cpu, wall = run.stage_rate(run.cpu), run.stage_rate(run.wall)
+        n = sum(run.steps.values())
+        print(f"| {run.name} | {cpu:.2f} | {cpu / ref.stage_rate(ref.cpu):.2f} | {wall:.2f} | "
+              f"{wall / ref.stage_rate(ref.wall):.2f} | {run.plans / n:.2f} | "
+              f"{run.plan_cpu / max(run.plans, 1) * 1e3:.1f} | "
+              f"{run.plan_flops / max(run.plan_cpu, 1e-9) / 1e9:.1f} |")
+    for run in runs:
+        print(f"  {run.name}: CPU s per env step by H: " + ", ".join(
+            f"H{h} {run.cpu[h] / run.steps[h]:.3f}" for h in horizons))
+    print(f"matmul peak, one thread, float32 256x256x256: {statistics.median(peaks):.0f} GFLOP/s "
+          f"(median of {args.rounds} rounds, each the best of 5, CPU time)")
+
+
+if __name__ == "__main__":
+    main()
