@@ -18,7 +18,7 @@ from .config import Config, spec_by_name
 from .device import resolve_device
 from .model_learning import model_step, refresh_normalizers
 from .networks import Actor, Critic, WorldModel
-from .planner import plan
+from .planner import PlannerSettings, PlanResult, plan
 from .replay_buffer import ReplayBuffer
 from .schedule import PRETRAIN, Schedule
 
@@ -44,7 +44,6 @@ class Agent:
         self.gen = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.low = torch.as_tensor(act_low, dtype=torch.float32)
         self.high = torch.as_tensor(act_high, dtype=torch.float32)
-        self.plan_low, self.plan_high = self.low.to(self.device), self.high.to(self.device)
         m, lc = cfg.model, cfg.learn
         # built on the host, then moved: the same seed gives the same initial weights anywhere
         self.actor = Actor(obs_dim, act_dim, m.actor_hidden, self.low, self.high).to(self.device)
@@ -62,6 +61,8 @@ class Agent:
         self.updates = 0
         self.critic_steps = 0     # policy_delay counts these
         self.last_losses: dict[str, float] = {}
+        self._labels: tuple[torch.Tensor, torch.Tensor] | None = None   # plan_every sharing
+        self._label_uses = 0
 
     # -- acting --------------------------------------------------------------------------
     @property
@@ -96,13 +97,12 @@ class Agent:
         noise = self.rng.normal(0.0, self.cfg.learn.exploration_noise, a.shape) * half
         return np.clip(a + noise, self.low.numpy(), self.high.numpy()).astype(np.float32)
 
-    def plan(self, states: torch.Tensor):
-        p = self.cfg.planner
-        return plan(states, self.schedule.horizon, p.num_samples, self.model, self.actor,
-                    self.actor_t, self.critic_t, self.cfg.learn.gamma, self.plan_low,
-                    self.plan_high,
-                    p.terminal_value, p.include_policy, self.gen,
-                    sampling=p.plan_sampling, noise=p.plan_noise)
+    def plan(self, states: torch.Tensor) -> PlanResult:
+        """The planner at the live horizon and planner settings."""
+        settings = PlannerSettings.from_config(self.cfg, self.schedule.horizon, self.low,
+                                               self.high)
+        return plan(states, settings, self.model, self.actor, self.actor_t, self.critic_t,
+                    self.gen)
 
     # -- learning ------------------------------------------------------------------------
     def observe(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
@@ -121,6 +121,7 @@ class Agent:
         if len(self.buffer) < max(lc.learning_starts, 1):
             return {}
         losses: dict[str, float] = {}
+        self._labels, self._label_uses = None, 0     # labels are shared within one env step
         if self.uses_model() and lc.model_updates_per_step > 0:
             refresh_normalizers(self.model, self.buffer)
             for _ in range(lc.model_updates_per_step):
@@ -150,8 +151,11 @@ class Agent:
         if self.critic_steps % lc.policy_delay:
             return out
         if self.schedule.imitating:
-            states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
-            labels = self.plan(states).action
+            if self._labels is None or self._label_uses % pc.plan_every == 0:
+                states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
+                self._labels = (states, self.plan(states).action)
+            self._label_uses += 1
+            states, labels = self._labels
             out["imitation_loss"] = ddpg.imitation_step(self.actor, self.opt_actor, states,
                                                         labels)
         else:
