@@ -5,10 +5,18 @@
                                 [--out runs/ros_pendulum] [--dry-run]
 
 ros2 launch has no wheels on pip-only machines, so this does what ``launch/train.launch.py``
-does for ROS users: one params file for every node, signals forwarded (Ctrl-C stops the
-graph cleanly, the learner writes its final checkpoint), the run ends when the learner has
-done ``total_steps`` (with N pairs: when every pair has done its own ``total_steps``).
-Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
+does for ROS users: one params file for every node, signals forwarded (Ctrl-C, SIGTERM or a
+closed terminal stop the graph cleanly, the learner writes its final checkpoint), the run
+ends when the learner has done ``total_steps`` (with N pairs: when every pair has done its own
+``total_steps``), and then every node it started stops. Its nodes never outlive it: each one
+gets the launcher's death as SIGTERM (``PR_SET_PDEATHSIG``), even after a SIGKILL. A node
+started on its own (``ros2 run``, ``python -m gtmbmf_ros.nodes.sim``) keeps running, as ROS
+nodes do. Discovery stays on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise.
+
+Nothing starts on input it cannot use: the params file and every ``--set`` are validated
+against the same specs as the in-process trainer (``core.params_file``); node-only settings
+(``--set lockstep=false``) go to their node only; anything else is refused with one line
+naming the key and the reason, exit status 2.
 
 ``--pairs N`` (N >= 2) starts N sim+policy pairs in namespaces /env0 .. /env{N-1} and one
 learner (root namespace) with ``sources: [/env0, ...]``.  Pair i runs with sim
@@ -22,28 +30,46 @@ single-pair graph in the root namespace.  See docs/scale_out.md.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import shlex
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import yaml
 
 from ._paths import share_dir
+from .core.config import spec_by_name
+from .core.node_params import NODES, node_only_owners, node_param
+from .core.params_file import BUILTIN, check_setting, check_start, read_params_file
+from .core.spec import ConfigError
 
-NODES = ("learner", "policy", "sim")
+NODE_NAMES = ("learner", "policy", "sim")
 SEED_STRIDE = 10_000        # pair i: sim seed + i * SEED_STRIDE (disjoint reset seeds)
 MAX_PAIRS = 100             # so training seeds (< seed + 100 * 10_000) stay clear of the
 #                             eval seeds (seed_i + core.episodes.EVAL_SEED_OFFSET = 1e6)
-POLICY_SEED_DEFAULT = 12345  # nodes/policy.py POLICY_PARAMS (this module never imports rclpy)
+POLICY_SEED_DEFAULT = node_param("policy", "policy_seed").default
+EXIT_REFUSED = 2            # as the trainer: the input was refused, nothing started
+OUTPUTS = ("episodes.csv", "evals.csv", "curve.png", "checkpoint.pt")
+PR_SET_PDEATHSIG = 1        # linux/prctl.h
+
+
+class LaunchError(ConfigError):
+    """Input the launcher refuses: printed as one line, exit status 2."""
 
 
 def ros_value(value) -> str:
-    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+    if isinstance(value, tuple):
+        value = list(value)
+    return yaml.safe_dump(value, default_flow_style=True, width=10**6).strip() \
+        .removesuffix("...").strip()
 
 
 def node_command(node: str, params_file: Path, overrides: dict, namespace: str = "",
@@ -55,6 +81,14 @@ def node_command(node: str, params_file: Path, overrides: dict, namespace: str =
     if namespace:
         cmd += ["-r", f"__ns:={namespace}"]
     return cmd + (extra or [])
+
+
+def for_node(node: str, values: dict) -> dict:
+    """The settings among ``values`` that ``node`` has: the config fields it declares and
+    its node-only parameters (ROS ignores the others, so they are not passed)."""
+    spec, fields = NODES[node], spec_by_name()
+    return {k: v for k, v in values.items()
+            if (k in fields and spec.reads(k)) or k in spec.own() or k in BUILTIN}
 
 
 # -- N pairs ---------------------------------------------------------------------------------
@@ -89,7 +123,8 @@ def pair_seeds(doc: dict, overrides: dict, index: int) -> dict[str, dict]:
 
 def plan_graph(params_file: Path, overrides: dict, pairs: int = 1, record: bool = False,
                record_dir: Path | None = None) -> list[tuple[str, list[str]]]:
-    """(label, command) of every process of one run, in start order (recorders first)."""
+    """(label, command) of every process of one run, in start order (recorders first).
+    Each node gets the overrides it has (``for_node``)."""
     doc = yaml.safe_load(Path(params_file).read_text()) or {}
     namespaces = pair_namespaces(pairs)
     overrides = dict(overrides)
@@ -99,40 +134,162 @@ def plan_graph(params_file: Path, overrides: dict, pairs: int = 1, record: bool 
     if record:
         base = Path(record_dir or Path(overrides.get("out_dir", "runs/ros")) / "bags")
         for ns in namespaces:
-            rec = {"record_dir": str(base / ns.strip("/") if ns else base)}
+            rec = {**for_node("recorder", overrides),
+                   "record_dir": str(base / ns.strip("/") if ns else base)}
             extra = (["-r", f"/clock:={ns}/clock", "-r", "learner_status:=/learner_status"]
                      if ns else [])
             out.append((f"recorder{ns}", node_command("recorder", params_file, rec, ns, extra)))
-    learner = dict(overrides)
+    learner = for_node("learner", overrides)
     if pairs > 1:
         learner["sources"] = namespaces
     out.append(("learner", node_command("learner", params_file, learner)))
     for i, ns in enumerate(namespaces):
         seeds = pair_seeds(doc, overrides, i) if ns else {"sim": {}, "policy": {}}
         for node in ("policy", "sim"):
-            values = {**(node_block(doc, node) if ns else {}), **overrides, **seeds[node]}
+            values = for_node(node, {**(node_block(doc, node) if ns else {}), **overrides,
+                                     **seeds[node]})
             extra = ["-r", f"/clock:={ns}/clock"] if ns and node == "sim" else []
             out.append((f"{node}{ns}", node_command(node, params_file, values, ns, extra)))
     return out
 
 
-def _pump(name: str, stream) -> None:
-    for line in iter(stream.readline, b""):
-        sys.stdout.write(f"[{name}] {line.decode(errors='replace')}")
+# -- validation ------------------------------------------------------------------------------
+def parse_sets(items: list[str]) -> dict[str, Any]:
+    """``--set NAME=VALUE`` pairs (values read as YAML: 3, 1e-3, true, [64, 64]), each checked
+    against its spec and converted to the parameter's type."""
+    out: dict[str, Any] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise LaunchError(f"--set {item}: expected NAME=VALUE")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise LaunchError(f"--set {item}: {name}: {text!r} is not a value") from None
+        reason = check_setting(name, value)
+        if reason:
+            raise LaunchError(f"--set {item}: {reason}")
+        spec = spec_by_name().get(name) or BUILTIN.get(name) or \
+            node_param(node_only_owners(name)[0], name)
+        out[name] = spec.coerce(value)       # e.g. 1 -> 1.0 for a float: ROS is strict
+    return out
+
+
+def check_routes(overrides: dict, record: bool) -> None:
+    """Every node-only setting must reach a node this run starts."""
+    started = set(NODE_NAMES) | ({"recorder"} if record else set())
+    for name in overrides:
+        owners = node_only_owners(name)
+        if owners and not started & set(owners):
+            raise LaunchError(f"--set {name}: a {' and '.join(owners)} setting, but this run "
+                              f"starts no {owners[0]} (record:=true starts the recorder)")
+
+
+def check_out(path: Path, what: str = "--out") -> None:
+    """Make sure ``path`` is (or can be made) a writable folder; if not, refuse and leave
+    nothing behind."""
+    if path.exists() and not path.is_dir():
+        raise LaunchError(f"{what} {path}: exists and is not a directory")
+    made = []
+    try:
+        missing = [p for p in [path, *path.parents] if not p.exists()]
+        for p in reversed(missing):
+            p.mkdir()
+            made.append(p)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        for p in reversed(made):
+            p.rmdir()
+        raise LaunchError(f"{what} {path}: not writable ({exc.strerror or exc})") from None
+
+
+@dataclass
+class Run:
+    """A validated launch: what to start and where its outputs go."""
+
+    params_file: Path
+    overrides: dict
+    out: Path
+    plan: list[tuple[str, list[str]]]
+
+
+def prepare(args: argparse.Namespace) -> Run:
+    """Validate everything the run needs, in the order a user fixes it; LaunchError first
+    problem. Only the last step (the run directory) may create anything."""
+    params_file = args.params_file or share_dir("config") / "pendulum.yaml"
+    params = read_params_file(params_file)
+    overrides = parse_sets(args.set)
+    check_routes(overrides, args.record)
+    cfg = params.config
+    for name, value in overrides.items():
+        if name in spec_by_name():
+            cfg.set_flat(name, value)
+    stage = overrides.get("stage", {**params.shared, **params.block_for("learner")}
+                          .get("stage"))
+    reason = check_start(cfg, stage)
+    if reason:
+        raise LaunchError(reason)
+    out = Path(args.out or cfg.trainer.out_dir)
+    overrides["out_dir"] = str(out)
+    record_dir = Path(args.record_dir) if args.record_dir else out / "bags"
+    if not args.dry_run:        # the commands may be meant for other hosts
+        check_out(out)
+        if args.record:
+            check_out(record_dir, "--record-dir")
+    elif out.exists() and not out.is_dir():
+        raise LaunchError(f"--out {out}: exists and is not a directory")
+    plan = plan_graph(params_file, overrides, args.pairs, args.record, record_dir)
+    return Run(Path(params_file), overrides, out, plan)
+
+
+# -- running ---------------------------------------------------------------------------------
+def say(text: str) -> None:
+    """Print, and go on if stdout is gone (the terminal closed: SIGHUP)."""
+    try:
+        sys.stdout.write(text)
         sys.stdout.flush()
+    except (OSError, ValueError):
+        pass
+
+
+def _pump(name: str, stream) -> None:
+    """Forward a node's output; keep draining it even when stdout is gone, so a node never
+    blocks on a full pipe."""
+    for line in iter(stream.readline, b""):
+        say(f"[{name}] {line.decode(errors='replace')}")
+
+
+def _die_with_parent(parent: int):
+    """A ``preexec_fn``: the child gets SIGTERM when the launcher dies, however it dies
+    (SIGKILL included), and stops cleanly (run_node treats SIGTERM like Ctrl-C)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def preexec() -> None:
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:        # the launcher died before prctl took effect
+            os.kill(os.getpid(), signal.SIGTERM)
+    return preexec
 
 
 class Graph:
-    """Child processes of one run; stops them all when one that matters exits."""
+    """Child processes of one run; stops them all when any of them exits."""
 
     def __init__(self) -> None:
         self.procs: dict[str, subprocess.Popen] = {}
 
-    def start(self, name: str, cmd: list[str], env: dict) -> None:
-        p = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             start_new_session=True)
-        threading.Thread(target=_pump, args=(name, p.stdout), daemon=True).start()
-        self.procs[name] = p
+    def start(self, plan: list[tuple[str, list[str]]], env: dict) -> None:
+        """Start every process, then the output pumps: no thread runs while forking, so the
+        ``preexec_fn`` is safe."""
+        preexec = _die_with_parent(os.getpid())
+        for name, cmd in plan:
+            self.procs[name] = subprocess.Popen(
+                cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, start_new_session=True, preexec_fn=preexec)
+        for name, p in self.procs.items():
+            say(f"[launch] started {name} (pid {p.pid})\n")
+            threading.Thread(target=_pump, args=(name, p.stdout), daemon=True).start()
 
     def stop(self, grace: float = 15.0) -> None:
         for p in self.procs.values():
@@ -146,29 +303,38 @@ class Graph:
                 p.kill()
                 p.wait()
 
-    def wait(self, main: str) -> int:
-        """Block until ``main`` exits (or any node dies); return ``main``'s exit code."""
-        while True:
+    def wait(self, main: str, stop: threading.Event) -> int | None:
+        """Block until ``main`` exits, any other node exits (a sim or policy never ends by
+        itself, so that is a failure), or ``stop`` is set; ``main``'s exit code, or 1."""
+        while not stop.is_set():
             for name, p in self.procs.items():
                 code = p.poll()
-                if code is not None and (name == main or code != 0):
-                    if name != main:
-                        print(f"[launch] {name} exited with {code}; stopping the graph",
-                              flush=True)
-                    return code if name == main else (code or 1)
-            time.sleep(0.2)
+                if code is None:
+                    continue
+                if name == main:
+                    return code
+                say(f"[launch] {name} exited with {code}; stopping the graph\n")
+                return code or 1
+            stop.wait(0.2)
+        return None
 
 
 def _truthy(value: str) -> bool:
     return value.lower() in ("1", "true", "yes", "on")
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):   # one line, no usage block
+        self.exit(EXIT_REFUSED, f"{self.prog}: {message} (see --help)\n")
+
+
 def parse_args(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = _Parser(prog="gtmbmf_ros.launch", description=__doc__.split("\n")[0])
     ap.add_argument("--params-file", type=Path, default=None,
                     help="ROS params file (default: the packaged config/pendulum.yaml)")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                    help="override a parameter for every node, e.g. --set total_steps=4000")
+                    help="override a parameter, e.g. --set total_steps=4000; node-only "
+                    "settings (--set lockstep=false) go to their node")
     ap.add_argument("--out", help="run directory (sets out_dir)")
     ap.add_argument("--record-dir", help="bag folder when record:=true (default OUT/bags; "
                     "with N pairs, one subfolder env<i> per pair)")
@@ -186,6 +352,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     for item in args.launch_args:
         name, sep, value = item.partition(":=")
         if sep and name == "record":
+            if value.lower() not in ("1", "true", "yes", "on", "0", "false", "no", "off"):
+                ap.error(f"record:= expects true or false, got {value!r}")
             args.record = _truthy(value)
         elif sep and name == "pairs":
             try:
@@ -204,51 +372,44 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
+def outputs_line(out: Path, code: int | None) -> str:
+    found = [name for name in OUTPUTS if (out / name).is_file()]
+    what = f"outputs in {out}/: {', '.join(found)}" if found else f"no outputs in {out}/"
+    return f"[launch] done (learner exit code {code}); {what}\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    params_file = args.params_file or share_dir("config") / "pendulum.yaml"
-    overrides = {}
-    for item in args.set:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set expects NAME=VALUE, got {item!r}")
-        overrides[name] = yaml.safe_load(value)
-    shared = yaml.safe_load(params_file.read_text())["/**"]["ros__parameters"]
-    out = Path(args.out or overrides.get("out_dir") or shared.get("out_dir", "runs/ros"))
-    overrides["out_dir"] = str(out)
-    plan = plan_graph(params_file, overrides, args.pairs, args.record,
-                      Path(args.record_dir) if args.record_dir else out / "bags")
+    try:
+        run = prepare(args)
+    except ConfigError as exc:
+        print(f"gtmbmf_ros.launch: {exc}", file=sys.stderr)
+        return EXIT_REFUSED
     if args.dry_run:
-        for name, cmd in plan:
+        for name, cmd in run.plan:
             print(f"# {name}\n{shlex.join(cmd)}")
         return 0
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("PYTHONUNBUFFERED", "1")
-    graph = Graph()
     stop = threading.Event()
 
     def on_signal(signum, _frame):
-        print(f"[launch] signal {signum}: stopping the graph", flush=True)
+        say(f"[launch] signal {signum}: stopping the graph\n")
         stop.set()
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
     pairs = f", {args.pairs} sim+policy pairs" if args.pairs > 1 else ""
-    print(f"[launch] params {params_file}, run directory {out}, "
-          f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}{pairs}", flush=True)
-    for name, cmd in plan:
-        graph.start(name, cmd, env)
-    code = 0
-    waiter = threading.Thread(target=lambda: setattr(graph, "code", graph.wait("learner")),
-                              daemon=True)
-    waiter.start()
-    while waiter.is_alive() and not stop.is_set():
-        waiter.join(0.2)
-    code = getattr(graph, "code", 130 if stop.is_set() else 0)
+    say(f"[launch] params {run.params_file}, run directory {run.out}, "
+        f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}{pairs}\n")
+    graph = Graph()
+    graph.start(run.plan, env)
+    code = graph.wait("learner", stop)
     graph.stop()
-    print(f"[launch] done (learner exit code {code}); outputs in {out}/ "
-          "(episodes.csv, evals.csv, curve.png, checkpoint.pt)", flush=True)
+    if code is None:
+        code = 130        # stopped by a signal
+    say(outputs_line(run.out, code))
     return code
 
 

@@ -9,6 +9,8 @@ pairs:=N (N >= 2): N sim+policy pairs in namespaces /env0 .. /env{N-1} and one l
 the params file's node blocks, the /clock remap and the per-pair recorders come from the same
 helpers, ``gtmbmf_ros.launch.pair_namespaces / pair_seeds / node_block``). The nodes are
 built in an OpaqueFunction because N is only known once the launch arguments are resolved.
+The params file is validated first, against the same specs as the plain launcher and the
+trainer: a typo or a bad value stops the launch with one line naming the key.
 """
 from pathlib import Path
 
@@ -25,18 +27,23 @@ def _truthy(value: str) -> bool:
 
 
 def _nodes(context):
-    from gtmbmf_ros.launch import node_block, pair_namespaces, pair_seeds
+    from gtmbmf_ros.core.params_file import read_params_file
+    from gtmbmf_ros.launch import MAX_PAIRS, for_node, node_block, pair_namespaces, pair_seeds
 
     params = LaunchConfiguration("params_file").perform(context)
     record = _truthy(LaunchConfiguration("record").perform(context))
-    pairs = int(LaunchConfiguration("pairs").perform(context))
+    text = LaunchConfiguration("pairs").perform(context)
+    if not text.strip().isdigit() or not 1 <= int(text) <= MAX_PAIRS:
+        raise ValueError(f"pairs:= expects an integer in 1..{MAX_PAIRS}, got {text!r}")
+    pairs = int(text)
     namespaces = pair_namespaces(pairs)
+    read_params_file(params)       # ConfigError: one line naming the key and the reason
     doc = yaml.safe_load(Path(params).read_text()) or {}
     common = {"wait_for_recorder": True} if record else {}
 
     def node(executable: str, ns: str = "", values: dict | None = None,
              remappings: list | None = None) -> Node:
-        extra = {**common, **(values or {})}
+        extra = for_node(executable, {**common, **(values or {})})
         return Node(package="gtmbmf_ros", executable=executable, name=executable,
                     namespace=ns or None, parameters=[params, extra] if extra else [params],
                     remappings=remappings or [], output="screen", emulate_tty=True)

@@ -171,9 +171,11 @@ def _fake_launch_modules(monkeypatch):
         monkeypatch.setitem(sys.modules, name, mod)
 
 
-def test_ros_launch_file_pairs(monkeypatch):
+def test_ros_launch_file_pairs(monkeypatch, tmp_path):
     """pairs:=N builds N namespaced sim+policy pairs (and recorders) like gtmbmf_ros.launch."""
     import runpy
+
+    import yaml
 
     from gtmbmf_ros import launch as plain
 
@@ -186,7 +188,12 @@ def test_ros_launch_file_pairs(monkeypatch):
     assert {e.args[0] for e in entities if type(e).__name__ == "DeclareLaunchArgument"} == \
         {"params_file", "record", "pairs"}
     opaque = next(e for e in entities if type(e).__name__ == "OpaqueFunction")
-    params = str(ROOT / "config" / "pendulum.yaml")
+    # a params file with node blocks (the shipped ones have none that differ from defaults)
+    doc = yaml.safe_load((ROOT / "config" / "pendulum.yaml").read_text())
+    doc["/sim"] = {"ros__parameters": {"max_lag": 3}}
+    doc["/policy"] = {"ros__parameters": {"explore": False}}
+    params = str(tmp_path / "params.yaml")
+    Path(params).write_text(yaml.safe_dump(doc))
 
     def nodes(pairs, record):
         ctx = {"params_file": params, "record": record, "pairs": str(pairs)}
@@ -209,7 +216,8 @@ def test_ros_launch_file_pairs(monkeypatch):
     for i, ns in enumerate(["/env0", "/env1", "/env2"]):
         sim, sim_remap = by[("sim", ns)]
         pol, _ = by[("policy", ns)]
-        assert sim["seed"] == i * plain.SEED_STRIDE and sim["lockstep"] is True
+        assert sim["seed"] == i * plain.SEED_STRIDE and sim["max_lag"] == 3
+        assert pol["explore"] is False and "explore" not in sim and "max_lag" not in pol
         assert sim["wait_for_recorder"] is True
         assert pol["policy_seed"] == plain.POLICY_SEED_DEFAULT + i
         assert sim_remap == [("/clock", f"{ns}/clock")]

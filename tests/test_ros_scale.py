@@ -40,7 +40,12 @@ def _remaps(cmd: list[str]) -> list[str]:
 
 
 def test_launcher_plan_for_pairs(tmp_path):
-    plan = dict(launch.plan_graph(graph.PARAMS, {"out_dir": str(tmp_path), "seed": 3}, 3,
+    doc = yaml.safe_load(graph.PARAMS.read_text())
+    doc["/sim"] = {"ros__parameters": {"max_lag": 3}}       # node blocks, passed on
+    doc["/policy"] = {"ros__parameters": {"explore": False}}
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(doc))
+    plan = dict(launch.plan_graph(params, {"out_dir": str(tmp_path), "seed": 3}, 3,
                                   record=True, record_dir=tmp_path / "bags"))
     assert list(plan) == ["recorder/env0", "recorder/env1", "recorder/env2", "learner",
                           "policy/env0", "sim/env0", "policy/env1", "sim/env1",
@@ -51,8 +56,9 @@ def test_launcher_plan_for_pairs(tmp_path):
         sim, pol, rec = plan[f"sim{ns}"], plan[f"policy{ns}"], plan[f"recorder{ns}"]
         assert _param(sim, "seed") == 3 + i * launch.SEED_STRIDE
         assert _param(pol, "policy_seed") == launch.POLICY_SEED_DEFAULT + i
-        assert _param(sim, "lockstep") is True          # the file's /sim block, passed on
-        assert _param(pol, "explore") is True           # the file's /policy block
+        assert _param(sim, "max_lag") == 3              # the file's /sim block, passed on
+        assert _param(pol, "explore") is False          # the file's /policy block
+        assert _param(pol, "seed") is None and _param(pol, "out_dir") is None   # not its own
         assert _param(sim, "wait_for_recorder") is True
         assert _remaps(sim) == [f"__ns:={ns}", f"/clock:={ns}/clock"]
         assert f"__ns:={ns}" in _remaps(pol)

@@ -1,18 +1,24 @@
 """Typed configuration, one dataclass per concern.
 
-Every field carries its documentation and its valid range in ``metadata``; the same text and
-ranges become the ROS parameter descriptors (``gtmbmf_ros.nodes.params``) and the README table,
-so there is exactly one place where a knob is described.  Field names are unique across all
-sections so a flat ROS parameter name (``horizon``) maps to exactly one field.
+Every field carries its documentation and its valid range in ``metadata`` (``knob``); the
+same text and ranges become the ROS parameter descriptors (``gtmbmf_ros.nodes.params``) and the
+README table, so there is exactly one place where a knob is described: adding a field is one
+``knob`` line here.  The defaults follow the paper; ``config/<task>.yaml`` holds only what a task
+changes.  Field names are unique across all sections (and with the node-only parameters of
+``core.node_params``) so a flat ROS parameter name (``horizon``) maps to exactly one field.
 """
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
-import yaml
+from .node_params import node_only_owners
+from .spec import ConfigError, ParamSpec
+
+FieldSpec = ParamSpec   # the older name of the same record
 
 
 def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
@@ -165,124 +171,97 @@ class Config:
 
     def set_flat(self, name: str, value: Any) -> None:
         """Set one field by its flat name, after validation."""
-        spec = spec_by_name()[name]
+        spec = spec_by_name().get(name)
+        if spec is None:
+            raise ConfigError(unknown_field(name))
         reason = spec.check(value)
         if reason:
-            raise ValueError(reason)
+            raise ConfigError(reason)
         setattr(getattr(self, spec.section), name, spec.coerce(value))
-
-
-@dataclass(frozen=True)
-class FieldSpec:
-    """One configurable field: what the ROS descriptor and README row are made from."""
-
-    section: str
-    name: str
-    type: type
-    default: Any
-    doc: str
-    lo: float | None
-    hi: float | None
-    choices: tuple | None
-    read_only: bool
-
-    def coerce(self, value: Any) -> Any:
-        if self.type is float and isinstance(value, int) and not isinstance(value, bool):
-            return float(value)
-        if self.type is list:
-            return list(value)
-        return value
-
-    def check(self, value: Any) -> str | None:
-        """Return why ``value`` is not acceptable, or None."""
-        ok_types = {float: (float, int), int: (int,), bool: (bool,), str: (str,),
-                    list: (list, tuple)}[self.type]
-        if isinstance(value, bool) and self.type is not bool:
-            return f"{self.name}: expected {self.type.__name__}, got bool"
-        if not isinstance(value, ok_types):
-            return f"{self.name}: expected {self.type.__name__}, got {type(value).__name__}"
-        if self.type in (int, float):
-            if value != value or value in (float("inf"), float("-inf")):
-                return f"{self.name}: must be finite"
-            if self.lo is not None and value < self.lo:
-                return f"{self.name}: {value} is below the minimum {self.lo}"
-            if self.hi is not None and value > self.hi:
-                return f"{self.name}: {value} is above the maximum {self.hi}"
-        if self.choices and value not in self.choices:
-            return f"{self.name}: {value!r} is not one of {', '.join(self.choices)}"
-        if self.type is list and not all(isinstance(v, int) and v > 0 for v in value):
-            return f"{self.name}: expected a list of positive integers"
-        return None
 
 
 def _annotation_type(f: dataclasses.Field) -> type:
     return {"list": list, "bool": bool, "int": int, "float": float, "str": str}[str(f.type)]
 
 
-def field_specs() -> list[FieldSpec]:
+def field_specs() -> list[ParamSpec]:
     """Every field of every section, in declaration order."""
     specs = []
     for section, cls in SECTIONS.items():
         for f in dataclasses.fields(cls):
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
             lo, hi = f.metadata["range"]
-            specs.append(FieldSpec(section, f.name, _annotation_type(f), default,
+            specs.append(ParamSpec(section, f.name, _annotation_type(f), default,
                                    f.metadata["doc"], lo, hi, f.metadata["choices"],
                                    f.metadata["read_only"]))
     return specs
 
 
-def spec_by_name() -> dict[str, FieldSpec]:
+def spec_by_name() -> dict[str, ParamSpec]:
     return {s.name: s for s in field_specs()}
 
 
-def iter_specs(section: str) -> Iterator[FieldSpec]:
+def iter_specs(section: str) -> Iterator[ParamSpec]:
     return (s for s in field_specs() if s.section == section)
+
+
+ROS_SHARED = "/**"   # the params-file block every node reads
+
+
+def unknown_field(name: str) -> str:
+    """``unknown field horizn (did you mean horizon?)``; names a node-only parameter's node."""
+    owners = node_only_owners(name)
+    if owners:
+        return (f"{name}: a node-only parameter of the {' and '.join(owners)} node, not a "
+                "config field (set it in the params file or with the launcher's --set)")
+    close = difflib.get_close_matches(name, list(spec_by_name()), n=1)
+    return f"unknown field {name}" + (f" (did you mean {close[0]}?)" if close else "")
 
 
 def from_dict(data: dict[str, Any] | None) -> Config:
     """Build a validated Config from nested {section: {field: value}}; unknown keys are errors."""
     cfg = Config()
-    for section, values in (data or {}).items():
+    if not isinstance(data, dict):
+        raise ConfigError(f"expected a mapping of sections, got {type(data).__name__}")
+    for section, values in data.items():
         if section not in SECTIONS:
-            raise ValueError(f"unknown config section {section!r} (known: {', '.join(SECTIONS)})")
+            raise ConfigError(f"unknown config section {section!r} (known: "
+                              f"{', '.join(SECTIONS)})")
         names = {s.name for s in iter_specs(section)}
         for name, value in (values or {}).items():
             if name not in names:
-                raise ValueError(f"unknown field {section}.{name}")
+                raise ConfigError(f"unknown field {section}.{name}")
             cfg.set_flat(name, value)
     return cfg
 
 
-ROS_SHARED = "/**"
-
-
 def from_ros_params(data: dict[str, Any]) -> Config:
-    """Build a Config from a ROS 2 params file: the flat ``/**: ros__parameters:`` block.
+    """A Config from a ROS 2 params file's ``/**: ros__parameters:`` block, the whole file
+    validated (node blocks and node-only settings included; see ``core.params_file``)."""
+    from .params_file import parse_params   # params_file builds on this module
 
-    The same file feeds ``--ros-args --params-file`` (every node reads the shared block, the
-    per-node blocks such as ``/sim`` hold node-only settings) and the in-process trainer.
-    """
-    cfg = Config()
-    shared = (data.get(ROS_SHARED) or {}).get("ros__parameters") or {}
-    for name, value in shared.items():
-        if name not in spec_by_name():
-            raise ValueError(f"unknown field {name} in the {ROS_SHARED} block")
-        cfg.set_flat(name, value)
-    return cfg
+    return parse_params(data).config
 
 
 def load_config(path: str | Path | None, overrides: dict[str, Any] | None = None) -> Config:
-    """Read a YAML config (``None``: defaults) and apply flat ``name=value`` overrides.
+    """Read a config file (``None``: defaults) and apply flat ``name=value`` overrides.
 
-    Accepts the nested ``{section: {field: value}}`` form and the ROS params-file form.
+    Accepts the ROS params-file form (what config/*.yaml hold) and the nested
+    ``{section: {field: value}}`` form. Raises ConfigError (one line, naming the file and
+    the key) on anything it cannot use.
     """
-    data = yaml.safe_load(Path(path).read_text()) if path else {}
-    is_ros = any(isinstance(v, dict) and "ros__parameters" in v for v in (data or {}).values())
-    cfg = from_ros_params(data) if is_ros else from_dict(data)
+    from .params_file import is_ros_params, read_yaml
+
+    cfg = Config()
+    if path:
+        data = read_yaml(path)
+        try:
+            cfg = from_ros_params(data) if is_ros_params(data) else from_dict(data)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
     for name, value in (overrides or {}).items():
         if name not in spec_by_name():
-            raise ValueError(f"unknown field {name}")
+            raise ConfigError(unknown_field(name))
         cfg.set_flat(name, value)
     return cfg
 

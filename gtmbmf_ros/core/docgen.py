@@ -1,117 +1,152 @@
-"""Generate the documented params files under config/ and the README parameter table.
+"""Parameter documentation generated from the specs: the README tables and full reference dumps.
 
-    python -m gtmbmf_ros.core.docgen            # rewrite config/*.yaml from TASKS
-    python -m gtmbmf_ros.core.docgen --table    # print the README's markdown table
+    python -m gtmbmf_ros.core.docgen --table                 # print the README's tables
+    python -m gtmbmf_ros.core.docgen --readme [README.md]    # rewrite them in the README
+    python -m gtmbmf_ros.core.docgen --dump config/pendulum.yaml
+                                    # every parameter of that run, documented: a params file
 
-The text comes from the config dataclasses, so the files, the README and the ROS descriptors
-can never disagree about what a knob means.
+The text comes from the config dataclasses (``core.config``) and the node specs
+(``core.node_params``), so the README, the dumps and the ROS descriptors can never disagree
+about what a knob means. The task files under config/ are written by hand and hold only what
+differs from the defaults; tests/test_params_files.py checks both against the specs.
 """
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from .config import ROS_SHARED, SECTIONS, field_specs
+from .node_params import NODES
+from .params_file import read_params_file
+from .spec import ConfigError, ParamSpec
 
-# Per-task deviations from the dataclass defaults (the defaults follow the paper).
-TASKS: dict[str, dict[str, Any]] = {
-    # Tuned for sample efficiency (issue 2; bench/core_bench.py): UTD 4 and actor_lr 1e-3 for
-    # every algo (DDPG gets the same), a longer first horizon decayed every episode, and the
-    # planner's K split between perturbations of mu and uniform sequences (plan_sampling).
-    # K 128: median steps to -200 800 vs 1,200 at K 64 (DDPG 1,600; 5 seeds, docs/results.md).
-    "pendulum": {"env_id": "gtmbmf/MujocoPendulum-v0", "out_dir": "runs/pendulum",
-                 "total_steps": 4_000, "random_steps": 400, "pretrain_episodes": 2,
-                 "actor_lr": 1e-3, "updates_per_step": 4,
-                 "horizon": 10, "reduce_every": 1, "num_samples": 128, "plan_batch": 64,
-                 "plan_sampling": "mixed", "plan_noise": 0.3,
-                 # make run stays a few minutes; the benches evaluate every episode x 10
-                 "eval_every": 2, "eval_episodes": 5},
-    # Early-terminating tasks count E_p and E_rd in env steps (the first episodes last a few
-    # steps; counted in episodes, imitation was over after a few hundred steps: docs/results.md)
-    "inverted_pendulum": {"env_id": "InvertedPendulum-v5", "out_dir": "runs/inverted_pendulum",
-                          "total_steps": 20_000, "termination_head": True,
-                          "pretrain_episodes": 10, "reduce_every": 5, "plan_batch": 64,
-                          "pretrain_steps": 2000, "reduce_every_steps": 1000},
-    # TD3's critic and actor lr 1e-3 (the paper's DDPG settings reached 1,325 at 50k steps,
-    # TD3 3,760: docs/results.md); the planner samples around mu as on the pendulum.
-    "half_cheetah": {"env_id": "HalfCheetah-v5", "out_dir": "runs/half_cheetah",
-                     "total_steps": 50_000, "random_steps": 5000, "pretrain_episodes": 10,
-                     "reduce_every": 3, "plan_batch": 64, "eval_every": 5, "eval_episodes": 5,
-                     "model_hidden": [200, 200], "actor_lr": 1e-3, "twin_critic": True,
-                     "target_noise": 0.2, "policy_delay": 2, "num_samples": 64,
-                     "plan_sampling": "mixed"},
-    "hopper": {"env_id": "Hopper-v5", "out_dir": "runs/hopper", "total_steps": 100_000,
-               "random_steps": 5000, "termination_head": True, "pretrain_episodes": 20,
-               "reduce_every": 10, "plan_batch": 64, "eval_every": 10, "eval_episodes": 5,
-               "model_hidden": [200, 200], "pretrain_steps": 10_000, "reduce_every_steps": 2000},
-    # TD3's critic and actor lr 1e-3 as on HalfCheetah: with the paper's DDPG settings every
-    # seed collapsed when imitation ended (31 vs 217 at 30k steps, 3 seeds: docs/results.md)
-    "walker2d": {"env_id": "Walker2d-v5", "out_dir": "runs/walker2d", "total_steps": 100_000,
-                 "random_steps": 5000, "termination_head": True, "pretrain_episodes": 20,
-                 "reduce_every": 10, "plan_batch": 64, "eval_every": 10, "eval_episodes": 5,
-                 "model_hidden": [200, 200], "pretrain_steps": 10_000, "reduce_every_steps": 2000,
-                 "actor_lr": 1e-3, "twin_critic": True, "target_noise": 0.2, "policy_delay": 2},
-}
-
-NODE_BLOCKS = """
-# Node-only settings (each node reads the shared block above plus its own block).
-/sim:
-  ros__parameters:
-    lockstep: true          # advance only when the action for the current step arrived
-    publish_clock: true     # publish /clock (sim time) so use_sim_time nodes follow the sim
-    control_rate: 20.0      # Hz, real-time mode only (zero-order hold between commands)
-/policy:
-  ros__parameters:
-    explore: true           # exploration noise on training episodes
-"""
+README_BEGIN = ("<!-- parameter tables: generated by `python -m gtmbmf_ros.core.docgen "
+                "--readme`, do not edit by hand -->")
+README_END = "<!-- end of the generated parameter tables -->"
 
 
 def _value(v: Any) -> str:
-    return yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
+    if isinstance(v, tuple):
+        v = list(v)
+    return yaml.safe_dump(v, default_flow_style=True, width=10**6).strip() \
+        .removesuffix("...").strip()
 
 
-def params_yaml(task: str) -> str:
-    over = TASKS[task]
-    lines = [f"# GT-Mb-Mf params file for {task} (generated by python -m gtmbmf_ros.core.docgen;",
-             "# edit TASKS there). Use: ros2 run gtmbmf_ros learner --ros-args --params-file",
-             f"# config/{task}.yaml   or   python -m gtmbmf_ros.core.trainer --config "
-             f"config/{task}.yaml", f"{ROS_SHARED}:", "  ros__parameters:"]
-    for section in SECTIONS:
-        lines.append(f"    # --- {section} ---")
-        for s in (s for s in field_specs() if s.section == section):
-            rng = "" if s.lo is None else f" [{s.lo:g}, {s.hi:g}]"
-            ro = " (read-only at runtime)" if s.read_only else ""
-            lines.append(f"    # {s.doc}{rng}{ro}")
-            lines.append(f"    {s.name}: {_value(over.get(s.name, s.default))}")
-    return "\n".join(lines) + "\n" + NODE_BLOCKS
+def _range(s: ParamSpec, sep: str = " .. ") -> str:
+    if s.choices:
+        return " / ".join(s.choices)
+    return "" if s.lo is None else f"{s.lo:g}{sep}{s.hi:g}"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|")     # a bare | would end the table cell
+
+
+def _row(name: str, where: str, s: ParamSpec) -> str:
+    return (f"| `{s.name}` | {where} | `{_value(s.default)}` | {_cell(_range(s))} | "
+            f"{'no' if s.read_only else 'yes'} | {_cell(s.doc)} |")
 
 
 def markdown_table() -> str:
+    """The config fields: what every node and the in-process trainer read."""
     rows = ["| parameter | section | default | range | live | meaning |",
             "|---|---|---|---|---|---|"]
-    for s in field_specs():
-        rng = "" if s.lo is None else f"{s.lo:g} .. {s.hi:g}"
-        if s.choices:
-            rng = " / ".join(s.choices)
-        rows.append(f"| `{s.name}` | {s.section} | `{_value(s.default)}` | {rng} | "
-                    f"{'no' if s.read_only else 'yes'} | {s.doc} |")
+    rows += [_row(s.name, s.section, s) for s in field_specs()]
     return "\n".join(rows)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--table", action="store_true")
-    ap.add_argument("--out", default="config")
-    args = ap.parse_args()
-    if args.table:
-        print(markdown_table())
-        return
-    for task in TASKS:
-        Path(args.out, f"{task}.yaml").write_text(params_yaml(task))
+def node_table() -> str:
+    """The node-only parameters of every node."""
+    rows = ["| parameter | node | default | range | live | meaning |",
+            "|---|---|---|---|---|---|"]
+    for node in NODES.values():
+        rows += [_row(s.name, node.name, s) for s in node.params + node.state]
+    return "\n".join(rows)
+
+
+def readme_section() -> str:
+    return "\n\n".join([
+        README_BEGIN,
+        "Config fields (the `/**` block; every node declares those it uses, the learner "
+        "all of them; the in-process trainer reads the same):",
+        markdown_table(),
+        "Node-only parameters (a node's own block, e.g. `/sim:`, or the `/**` block; the "
+        "launcher's `--set` routes them to their node):",
+        node_table(),
+        README_END])
+
+
+def update_readme(path: Path) -> bool:
+    """Rewrite the generated section of ``path``; True if it changed."""
+    text = path.read_text()
+    if README_BEGIN not in text or README_END not in text:
+        raise ConfigError(f"{path}: the generated-section markers are missing")
+    head, rest = text.split(README_BEGIN, 1)
+    tail = rest.split(README_END, 1)[1]
+    new = head + readme_section() + tail
+    if new != text:
+        path.write_text(new)
+    return new != text
+
+
+def _comment(s: ParamSpec) -> str:
+    rng = _range(s, ", ")
+    rng = f" [{rng}]" if rng and not s.choices else ""
+    return f"    # {s.doc}{rng}{' (read-only at runtime)' if s.read_only else ''}"
+
+
+def dump(params_file: str | Path) -> str:
+    """Every parameter of the run ``params_file`` describes (defaults + the file), each with
+    its documentation: itself a params file giving the same run."""
+    params = read_params_file(params_file)
+    flat = params.config.flat()
+    given = set(params.shared)
+    lines = [f"# Every parameter of {params_file} (the defaults plus that file), generated by",
+             f"# python -m gtmbmf_ros.core.docgen --dump {params_file}; '(set by the file)' "
+             "marks its own values.", f"{ROS_SHARED}:", "  ros__parameters:"]
+    for section in SECTIONS:
+        lines.append(f"    # --- {section} ---")
+        for s in (s for s in field_specs() if s.section == section):
+            mark = "  # (set by the file)" if s.name in given else ""
+            lines += [_comment(s), f"    {s.name}: {_value(flat[s.name])}{mark}"]
+    for node in NODES.values():
+        if not node.params:
+            continue
+        own = {**{k: v for k, v in params.shared.items() if k in node.own()},
+               **params.block_for(node.name)}
+        lines += [f"/{node.name}:", "  ros__parameters:"]
+        for s in node.params:     # live state (the learner's stage) is not a start setting
+            mark = "  # (set by the file)" if s.name in own else ""
+            lines += [_comment(s), f"    {s.name}: {_value(own.get(s.name, s.default))}{mark}"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    group = ap.add_mutually_exclusive_group(required=True)
+    group.add_argument("--table", action="store_true", help="print the README's tables")
+    group.add_argument("--readme", nargs="?", const="README.md", metavar="README",
+                       help="rewrite the generated tables in README (default README.md)")
+    group.add_argument("--dump", metavar="PARAMS_FILE",
+                       help="print every parameter of the run PARAMS_FILE describes")
+    args = ap.parse_args(argv)
+    try:
+        if args.table:
+            print(readme_section())
+        elif args.readme:
+            changed = update_readme(Path(args.readme))
+            print(f"{args.readme}: {'updated' if changed else 'already up to date'}")
+        else:
+            sys.stdout.write(dump(args.dump))
+    except ConfigError as exc:
+        print(f"docgen: {exc}", file=sys.stderr)
+        return 2
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -25,6 +25,7 @@ from ..core.bookkeeping import SourceState, check_sequence
 from ..core.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ..core.config import Config, field_specs, spec_by_name, to_dict
 from ..core.episodes import Episode, EpisodePlan
+from ..core.node_params import LEARNER_PARAMS, LEARNER_STAGE
 from ..core.policy import actor_meta
 from ..core.results import plot_learning_curve
 from ..core.schedule import STAGE_NAMES
@@ -33,31 +34,8 @@ from ..core.trainer import env_spaces, run_logs
 from ..envs import make_env
 from ..wire import DropCounter, WireError, encode_status, load_schema
 from .fairlock import FairRLock
-from .params import (NodeParam, ParamGate, config_checks, declare_config, declare_node_params,
-                     descriptor)
+from .params import ParamGate, config_checks, declare_config, declare_node_params, descriptor
 from .runtime import run_node
-
-LEARNER_PARAMS = (
-    NodeParam("sources", tuple, ("",), "Namespaces of the sim+policy pairs to learn from, "
-              "e.g. [/env0, /env1]; '' is this node's own namespace (relative topics).",
-              read_only=True),
-    NodeParam("weights_every", int, 10, "Publish the actor every this many updates (and at "
-              "every stage change).", 1, 1_000_000),
-    NodeParam("status_period", float, 1.0, "Seconds between learner_status messages (also the "
-              "learner_progress heartbeat).", 0.05, 3600.0),
-    NodeParam("prefill_bags", tuple, (), "Bag folders whose training transitions pre-fill the "
-              "replay buffer at start (validated against msg_schemas).", read_only=True),
-    NodeParam("inbox_size", int, 100_000, "Transitions that may wait for the training thread; "
-              "beyond that they are dropped and counted (real-time sims; lockstep sims are "
-              "held back long before).", 1, 10_000_000, read_only=True),
-    NodeParam("exit_when_done", bool, True, "Stop the node when every source has done "
-              "total_steps training steps and its final evaluation."),
-    NodeParam("max_abs_value", float, 1e6, "Transitions with any |obs|, |action|, |reward| or "
-              "|next_obs| above this are dropped (cause range): one absurd but finite row "
-              "would poison the normalisers and every later loss (float32 overflow at 3.4e38).",
-              1.0, 3.0e38),
-)
-
 
 def topic(ns: str, name: str) -> str:
     return f"{ns.rstrip('/')}/{name}" if ns else name
@@ -82,9 +60,7 @@ class LearnerNode(Node):
         names = [s.name for s in field_specs()]
         declare_config(self, self.cfg, names)
         self.p = declare_node_params(self, LEARNER_PARAMS)
-        self.declare_parameter("stage", 1, descriptor(NodeParam(
-            "stage", int, 1, "Current GT-Mb-Mf stage: 1 pre-training, 2 imitation, "
-            "3 fine-tuning. Set it (with horizon) to move the schedule.", 1, 3)))
+        self.declare_parameter("stage", LEARNER_STAGE.default, descriptor(LEARNER_STAGE))
         tc = self.cfg.trainer
         seed_everything(tc.seed, tc.threads)
         env = make_env(tc.env_id)

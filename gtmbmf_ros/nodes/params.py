@@ -1,53 +1,51 @@
-"""ROS parameters built from the core config's field specs (same text, same ranges).
+"""ROS parameters built from the specs (same text, same ranges): one way for every node.
 
-Validation happens in the on-set callback (refuse with a reason, change nothing); the change
-is applied in the post-set callback, following ros2/demos' parameter pattern.
+A node declares the config fields it reads and its node-only parameters, both described once
+as ``ParamSpec``s (``core.config`` knobs, ``core.node_params`` for node-only ones)::
+
+    declare_config(self, self.cfg, NODES["sim"].config)
+    self.p = declare_node_params(self, SIM_PARAMS)
+
+Every parameter gets a value (``ros2 param dump`` fetches them all in one request, and rclpy
+answers nothing at all if one has none), and a params-file or ``-p`` value that does not fit
+its spec stops the node with a one-line ConfigError. Validation of later changes happens in the
+on-set callback (refuse with a reason, change nothing); the change is applied in the post-set
+callback, following ros2/demos' parameter pattern.
 """
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType, SetParametersResult)
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from ..core.config import Config, FieldSpec, spec_by_name
+from ..core.config import Config, spec_by_name
+from ..core.spec import TYPE_NAMES, ConfigError, ParamSpec
 
 _PTYPE = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
           float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
           list: ParameterType.PARAMETER_INTEGER_ARRAY,
           tuple: ParameterType.PARAMETER_STRING_ARRAY}
+_ARRAY = {list: Parameter.Type.INTEGER_ARRAY, tuple: Parameter.Type.STRING_ARRAY}
 INT64_MAX = 2**63 - 1
 
 
-@dataclass(frozen=True)
-class NodeParam:
-    """A node-only parameter (not part of the core config), described the same way."""
-
-    name: str
-    type: type
-    default: Any
-    doc: str
-    lo: float | None = None
-    hi: float | None = None
-    read_only: bool = False
-    choices: tuple | None = None
-
-    def check(self, value: Any) -> str | None:
-        if self.type is tuple:   # string array
-            ok = isinstance(value, (list, tuple)) and all(isinstance(v, str) for v in value)
-            return None if ok else f"{self.name}: expected a list of strings"
-        return FieldSpec("node", self.name, self.type, self.default, self.doc, self.lo,
-                         self.hi, self.choices, self.read_only).check(value)
+def NodeParam(name: str, type: type, default: Any, doc: str, lo: float | None = None,
+              hi: float | None = None, read_only: bool = False,
+              choices: tuple | None = None) -> ParamSpec:
+    """A node-only parameter spec (``type`` tuple: a list of strings). The shipped nodes'
+    specs live in ``core.node_params``, where the launcher and the docs read them."""
+    return ParamSpec("node", name, type, default, doc, lo, hi, choices, read_only)
 
 
-def descriptor(spec: FieldSpec | NodeParam) -> ParameterDescriptor:
+def descriptor(spec: ParamSpec, read_only: bool | None = None) -> ParameterDescriptor:
     doc = spec.doc + (f" One of: {', '.join(spec.choices)}." if spec.choices else "")
     d = ParameterDescriptor(name=spec.name, type=_PTYPE[spec.type], description=doc,
-                            read_only=spec.read_only)
+                            read_only=spec.read_only if read_only is None else read_only)
     if spec.type is int and spec.lo is not None:
         d.integer_range = [IntegerRange(from_value=int(spec.lo),
                                         to_value=int(min(spec.hi, INT64_MAX)), step=1)]
@@ -57,37 +55,50 @@ def descriptor(spec: FieldSpec | NodeParam) -> ParameterDescriptor:
     return d
 
 
-def _ros_value(value: Any, ptype: type | None = None) -> Any:
-    if isinstance(value, (list, tuple)):
-        if not value and ptype is tuple:   # an empty list carries no element type
-            return Parameter.Type.STRING_ARRAY
-        return list(value)
-    return value
+def declare(node: Node, spec: ParamSpec, default: Any = None) -> Any:
+    """Declare one parameter (``default``: else the spec's) and return its value, the params
+    file's or ``-p``'s when given, validated by ``spec.check``. ConfigError if unusable."""
+    value = spec.default if default is None else default
+    array = spec.type in _ARRAY
+    # An empty list carries no element type (and rcl reads `[]` in a params file as no
+    # value), so arrays are declared writable, given their value, then made read-only.
+    initial = (list(value) or _ARRAY[spec.type]) if array else value
+    try:
+        param = node.declare_parameter(spec.name, initial,
+                                       descriptor(spec, read_only=False if array else None))
+    except InvalidParameterTypeException as exc:
+        raise ConfigError(f"{spec.name}: wrong type (expected {TYPE_NAMES[spec.type]}): "
+                          f"{exc}") from None
+    except InvalidParameterValueException as exc:
+        raise ConfigError(f"{spec.name}: {exc}") from None
+    if param.type_ == Parameter.Type.NOT_SET:
+        if not array:
+            raise ConfigError(f"{spec.name}: no value")
+        [result] = node.set_parameters([Parameter(spec.name, _ARRAY[spec.type], [])])
+        if not result.successful:
+            raise ConfigError(f"{spec.name}: {result.reason}")
+        param = node.get_parameter(spec.name)
+    if array and spec.read_only:
+        node.set_descriptor(spec.name, descriptor(spec))
+    value = list(param.value) if spec.type in _ARRAY else param.value
+    reason = spec.check(value)
+    if reason:
+        raise ConfigError(reason)
+    return spec.coerce(value)
 
 
-def declare_config(node: Node, cfg: Config, names: Iterable[str]) -> None:
-    """Declare the named config fields (values from a params file override ``cfg``)."""
+def declare_config(node: Node, cfg: Config, names: Iterable[str] | None) -> None:
+    """Declare the named config fields (None: all); values from a params file override
+    ``cfg``."""
     specs = spec_by_name()
-    for name in names:
-        spec = specs[name]
-        current = cfg.flat()[name]
-        value = node.declare_parameter(name, _ros_value(current), descriptor(spec)).value
-        cfg.set_flat(name, list(value) if spec.type is list else value)   # a params-file value, validated like any other
+    flat = cfg.flat()
+    for name in specs if names is None else names:
+        cfg.set_flat(name, declare(node, specs[name], flat[name]))
 
 
-def declare_node_params(node: Node, params: Iterable[NodeParam]) -> dict[str, Any]:
-    out = {}
-    for p in params:
-        param = node.declare_parameter(p.name, _ros_value(p.default, p.type), descriptor(p))
-        value = param.value if param.type_ != Parameter.Type.NOT_SET else []
-        if value is None:
-            value = []
-        value = list(value) if p.type in (list, tuple) else value
-        reason = p.check(value)
-        if reason:
-            raise ValueError(reason)
-        out[p.name] = value
-    return out
+def declare_node_params(node: Node, params: Iterable[ParamSpec]) -> dict[str, Any]:
+    """Declare node-only parameters; returns {name: value}."""
+    return {p.name: declare(node, p) for p in params}
 
 
 class ParamGate:

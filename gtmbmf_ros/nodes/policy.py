@@ -5,29 +5,18 @@ import numpy as np
 from rclpy.node import Node
 
 from ..core.config import Config
+from ..core.node_params import POLICY_CONFIG, POLICY_PARAMS
 from ..core.policy import RemotePolicy
 from ..envs import make_env
-from ..wire import DropCounter, WireError, encode_status, load_schema
-from .params import NodeParam, ParamGate, declare_config, declare_node_params
+from ..wire import DropCounter, WireError, load_schema, node_status
+from .params import ParamGate, declare_config, declare_node_params
 from .runtime import run_node
-
-POLICY_PARAMS = (
-    NodeParam("explore", bool, True, "Exploration noise (and the random phase) on training "
-              "episodes; evaluation episodes always act deterministically."),
-    NodeParam("policy_seed", int, 12345, "Seed of the exploration noise.", 0, 2**31 - 1,
-              read_only=True),
-    NodeParam("wait_for_weights", bool, True, "Answer no observation before the learner's "
-              "actor arrived (transient-local, it can take seconds after a restart); the sim "
-              "re-sends the observation, so the loop waits instead of acting at random. Off: "
-              "uniformly random actions until then."),
-)
-
 
 class PolicyNode(Node):
     def __init__(self) -> None:
         super().__init__("policy")
         self.cfg = Config()
-        declare_config(self, self.cfg, ("env_id",))
+        declare_config(self, self.cfg, POLICY_CONFIG)
         self.p = declare_node_params(self, POLICY_PARAMS)
         env = make_env(self.cfg.trainer.env_id)   # only for the spaces
         self.dims = {"obs_dim": env.observation_space.shape[0],
@@ -61,7 +50,7 @@ class PolicyNode(Node):
                   "waiting_for_weights": int(self.policy.actor is None),
                   "held_no_weights": self.held, "actions_without_weights": self.unweighted,
                   **self.drops.as_dict()}
-        self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
+        self.pub_status.publish(node_status(self, values))
 
     def on_obs(self, msg) -> None:
         try:

@@ -4,24 +4,8 @@ Raw subscriptions (``raw=True``): the serialized CDR bytes are written unchanged
 re-serialization. Splitting, naming, timestamps and crash semantics live in
 :class:`gtmbmf_ros.bags.writer.RunRecorder` (pure Python); see docs/bags.md.
 
-Parameters (all read-only after start):
-  record_dir      folder holding the runs (default "bags")
-  run_id          run folder name; "" = run_<YYYYmmdd-HHMMSS>. A plain name (letters, digits,
-                  '.', '_', '-'; no '/', no leading '.'): the run folder is always created
-                  inside record_dir, never elsewhere (``../x`` or ``/abs`` are refused)
-  split           "episode" (one bag per episode; the only mode)
-  topics          names to record; relative names follow the node namespace
-                  (default: observation command reward joint_states transition episode
-                  actor_weights learner_status /clock /parameter_events; add /rosout, or
-                  "name:pkg/msg/Type" for anything else)
-  stamp           "auto" (sim time from /clock when it is published, else receive
-                  time) or "receive"
-  close_grace_s   seconds an episode bag stays open after its end (late messages)
-  route_delay_s   longest a message waits for the observation that tells its episode
-  flush_period_s  seconds between MCAP chunk flush + fsync of open bags (crash window)
-  repeat_latched  also write the latest transient_local message (actor_weights) at the
-                  start of every episode bag, so each bag replays on its own (default
-                  false: the pendulum actor is ~0.5 MB, 3-4x the rest of a 200-step bag)
+Parameters: ``RECORDER_PARAMS`` in ``gtmbmf_ros.core.node_params`` (all read-only after
+start; README "Parameters" lists them).
 """
 from __future__ import annotations
 
@@ -30,12 +14,13 @@ import sys
 import time
 from pathlib import Path
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
-from ..bags import DEFAULT_TOPICS, topic_spec
+from ..bags import topic_spec
 from ..bags.writer import RunRecorder, qos_from_rclpy
+from ..core.node_params import RECORDER_PARAMS
 from ..wire import import_interface
+from .params import declare_node_params
 
 
 MIN_DEPTH, MIN_DEPTH_LATCHED = 100, 4
@@ -77,36 +62,8 @@ def _qos_profile(qos: dict):
 class RecorderNode(Node):
     def __init__(self, **kw):
         super().__init__("recorder", **kw)
-        ro = dict(read_only=True)
-        S, A, D, B = (ParameterType.PARAMETER_STRING, ParameterType.PARAMETER_STRING_ARRAY,
-                      ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_BOOL)
-
-        def p(name, default, typ, doc, rng=None):
-            d = ParameterDescriptor(name=name, type=typ, description=doc, **ro)
-            if rng:
-                d.floating_point_range = [FloatingPointRange(from_value=rng[0], to_value=rng[1],
-                                                             step=0.0)]
-            return self.declare_parameter(name, default, d).value
-
-        record_dir = p("record_dir", "bags", S, "Folder holding the run folders.")
-        run_id = p("run_id", "", S, "Run folder name; empty = run_<YYYYmmdd-HHMMSS>.")
-        split = p("split", "episode", S, "Bag split: 'episode' (one bag per episode).")
-        topics = p("topics", list(DEFAULT_TOPICS), A,
-                   "Topics to record (relative names follow the namespace).")
-        stamp = p("stamp", "auto", S, "Log time: 'auto' (sim time from /clock if published, "
-                                      "else receive time) or 'receive'.")
-        grace = p("close_grace_s", 0.5, D, "Seconds an episode bag stays open after its end.",
-                  (0.0, 60.0))
-        delay = p("route_delay_s", 1.0, D, "Longest a message waits for the observation that "
-                                           "tells its episode.", (0.0, 60.0))
-        flush = p("flush_period_s", 1.0, D, "Seconds between chunk flush+fsync of open bags.",
-                  (0.05, 3600.0))
-        repeat = p("repeat_latched", False, B, "Re-write the latest transient_local message "
-                                               "(actor_weights) at the start of each bag.")
-        if split != "episode":
-            raise ValueError(f"split={split!r}: only 'episode' is supported")
-        if stamp not in ("auto", "receive"):
-            raise ValueError(f"stamp={stamp!r}: use 'auto' or 'receive'")
+        p = declare_node_params(self, RECORDER_PARAMS)   # split and stamp: checked choices
+        record_dir, run_id, topics = p["record_dir"], p["run_id"], p["topics"]
         run_id = run_id or time.strftime("run_%Y%m%d-%H%M%S")
         try:
             self.run_dir = run_folder(record_dir, run_id)
@@ -124,9 +81,11 @@ class RecorderNode(Node):
                 import_interface(spec.type), spec.name, self._callback_for(resolved),
                 _qos_profile(spec.qos), raw=True))
             specs[resolved] = spec
-        self.rec = RunRecorder(self.run_dir, specs, run_id=run_id, close_grace_s=grace,
-                               route_delay_s=delay,
-                               flush_period_s=flush, stamp=stamp, repeat_latched=repeat,
+        self.rec = RunRecorder(self.run_dir, specs, run_id=run_id,
+                               close_grace_s=p["close_grace_s"],
+                               route_delay_s=p["route_delay_s"],
+                               flush_period_s=p["flush_period_s"], stamp=p["stamp"],
+                               repeat_latched=p["repeat_latched"],
                                offered_qos=self._offered_qos,
                                log=lambda m: self.get_logger().info(m), background=True)
         self._timer = self.create_timer(0.05, self.rec.poll)

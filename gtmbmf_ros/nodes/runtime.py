@@ -1,29 +1,48 @@
 """Process entry-point plumbing shared by every node: init, spin, clean shutdown on signals."""
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import threading
+from pathlib import Path
 from typing import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from ..core.spec import ConfigError
+
+EXIT_CONFIG = 2          # as the trainer and the launcher: the input was refused
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)   # SIGHUP: the terminal closed
+
+
+def _one_line(text: str) -> str:
+    """rcl's messages carry ', at /project/src/...c:NNN' source locations: drop them."""
+    return re.sub(r",? at /\S+:\d+", "", " ".join(str(text).split()))
+
 
 def run_node(make: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Create the node and spin until SIGINT/SIGTERM or until it sets ``exit_code``.
+    """Create the node and spin until SIGINT/SIGTERM/SIGHUP or until it sets ``exit_code``.
 
     Signals only set a flag: a KeyboardInterrupt must never land in the middle of a callback
     (a checkpoint or bag write). The loop then ends and the node's ``close()`` (final
     checkpoint, files) runs on every way out. A node ends its own run (the learner at
-    ``total_steps``) by setting ``exit_code``.
+    ``total_steps``) by setting ``exit_code``. A params file ROS cannot parse or a parameter
+    value its spec refuses stops the node before it starts: one line on stderr, exit 2.
     """
-    rclpy.init(args=sys.argv if args is None else args,
-               signal_handler_options=SignalHandlerOptions.NO)
+    argv = sys.argv if args is None else args
+    who = Path(argv[0]).stem if argv else "node"
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except _rclpy.RCLError as exc:     # e.g. a params file rcl cannot parse
+        print(f"{who}: refusing to start: {_one_line(exc)}", file=sys.stderr, flush=True)
+        return EXIT_CONFIG
     stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:
         signal.signal(sig, lambda *_: stop.set())
     node = None
     code = 0
@@ -34,6 +53,9 @@ def run_node(make: Callable[[], Node], args: list[str] | None = None) -> int:
         while rclpy.ok() and not stop.is_set() and getattr(node, "exit_code", None) is None:
             executor.spin_once(timeout_sec=0.1)
         code = getattr(node, "exit_code", None) or 0
+    except ConfigError as exc:
+        print(f"{who}: refusing to start: {exc}", file=sys.stderr, flush=True)
+        code = EXIT_CONFIG
     except ExternalShutdownException:
         pass
     finally:

@@ -16,42 +16,18 @@ from rclpy.node import Node
 
 from ..core.config import Config
 from ..core.episodes import EVAL_SEED_OFFSET, Episode, EpisodePlan
+from ..core.node_params import SIM_CONFIG, SIM_PARAMS
 from ..envs import make_env
 from ..envs.factory import joint_state
-from ..wire import DropCounter, WireError, encode_status, load_schema
-from .params import NodeParam, declare_config, declare_node_params
+from ..wire import DropCounter, WireError, load_schema, node_status
+from .params import declare_config, declare_node_params
 from .runtime import run_node
-
-CONFIG_NAMES = ("env_id", "seed", "total_steps", "eval_every", "eval_episodes")
-SIM_PARAMS = (
-    NodeParam("lockstep", bool, True, "Advance only when the command for the current "
-              "observation arrived (off: real-time at control_rate, zero-order hold).",
-              read_only=True),
-    NodeParam("publish_clock", bool, True, "Publish /clock with the sim time of each step so "
-              "use_sim_time nodes (and bag timestamps) follow the simulation."),
-    NodeParam("control_rate", float, 20.0, "Real-time mode: env steps per second (Hz).",
-              0.1, 10_000.0, read_only=True),
-    NodeParam("max_lag", int, 1, "Lockstep: publish the next observation only while the learner "
-              "is at most this many training transitions behind.", 0, 1_000_000),
-    NodeParam("wait_for_learner", bool, True, "Lockstep: apply max_lag (off: run the loop "
-              "without a learner, e.g. to record a fixed policy)."),
-    NodeParam("wait_for_recorder", bool, False, "Do not start until a node named 'recorder' "
-              "subscribes to every topic this sim publishes (record:=true sets it), so the "
-              "bags hold the run from its first step.", read_only=True),
-    NodeParam("resync_after", float, 5.0, "Lockstep: if the learner's progress has not moved "
-              "for this many seconds while the sim waits, accept the loss (counted) and go on, "
-              "so a restarted learner never deadlocks the loop.", 0.1, 3600.0),
-    NodeParam("resend_after", float, 0.5, "Lockstep: re-publish the observation when no "
-              "command came for this many seconds (lost message, restarted policy).",
-              0.01, 60.0),
-)
-
 
 class SimNode(Node):
     def __init__(self, cfg: Config | None = None) -> None:
         super().__init__("sim")
         self.cfg = cfg or Config()
-        declare_config(self, self.cfg, CONFIG_NAMES)
+        declare_config(self, self.cfg, SIM_CONFIG)
         self.p = declare_node_params(self, SIM_PARAMS)
         tc = self.cfg.trainer
         self.envs = {False: make_env(tc.env_id, seed=tc.seed),
@@ -300,7 +276,7 @@ class SimNode(Node):
                   "resumed_train_episodes": self.resumed[0],
                   "resumed_train_steps": self.resumed[1],
                   "waiting": int(self.pending), **self.drops.as_dict()}
-        self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
+        self.pub_status.publish(node_status(self, values))
 
     def publish_clock(self):
         from builtin_interfaces.msg import Time

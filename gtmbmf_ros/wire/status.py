@@ -1,4 +1,5 @@
-"""learner_status helpers: dict <-> diagnostic_msgs/DiagnosticArray (lazy imports)."""
+"""Status helpers (learner_status, sim_status, policy_status): dict <->
+diagnostic_msgs/DiagnosticArray (lazy imports)."""
 from __future__ import annotations
 
 from typing import Any, Mapping
@@ -27,6 +28,14 @@ def encode_status(values: Mapping[str, Any], name: str, level: int = OK, message
     if stamp is not None:
         arr.header.stamp = stamp
     return arr
+
+
+def node_status(node, values: Mapping[str, Any], level: int = OK, message: str = ""):
+    """A node's status message: named by the node's fully qualified name (``/sim``,
+    ``/env0/policy``, ``/learner``), the same rule for every node, and stamped with the node's
+    clock, i.e. sim time when the node runs with ``use_sim_time``."""
+    return encode_status(values, node.get_fully_qualified_name(), level, message,
+                         stamp=node.get_clock().now().to_msg())
 
 
 def decode_status(msg) -> dict[str, str]:
