@@ -9,7 +9,7 @@
     env_id: HalfCheetah-v5
     out_dir: runs/half_cheetah
     total_steps: 50000        # the budget of the 3,500 target
-    random_steps: 5000
+    random_steps: 5000        # stage 1 starts with 5k random actions, as in the paper-like runs
     model_hidden: [200, 200]  # a larger world model than the pendulum's, as on every MuJoCo task
     # TD3's critic with actor lr 1e-3: 3,760 at 50k steps, the paper's DDPG settings 1,325
     # (seed 0; lr 3e-4 did worse)

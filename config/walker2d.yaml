@@ -8,6 +8,7 @@
   ros__parameters:
     env_id: Walker2d-v5
     out_dir: runs/walker2d
+    # the budget, and 5k random actions first as in the paper-like runs (the results ran 30k)
     total_steps: 100000
     random_steps: 5000
     model_hidden: [200, 200]  # a larger world model than the pendulum's, as on every MuJoCo task
