@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ..core.config import Config
@@ -37,7 +38,9 @@ class PolicyNode(Node):
                               lambda changes: None, self.p.update)
         s = load_schema("policy_status")
         self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
-        self.create_timer(1.0, self.publish_status)
+        # a heartbeat on steady time: it goes on while sim time stands still
+        self.create_timer(1.0, self.publish_status,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.actions = 0
         self.unweighted = 0        # observations answered before any weights arrived
         self.held = 0              # observations left unanswered while waiting for weights

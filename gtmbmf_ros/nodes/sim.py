@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from ..core.config import Config
@@ -57,7 +58,10 @@ class SimNode(Node):
         self.create_service(Trigger, "sim/reset", self.on_reset)
         s = load_schema("sim_status")
         self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
-        self.create_timer(1.0, self.publish_status)
+        # the sim is the clock: its own timers run on steady time, or with use_sim_time they
+        # would wait for sim time that only they can advance
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0, self.publish_status, clock=steady)
         self.seq = 0                 # observations published (train and eval)
         self.sim_steps = 0           # env steps taken (drives /clock)
         self.sent_train = 0          # training transitions published
@@ -79,9 +83,9 @@ class SimNode(Node):
         self.awaiting: int | None = None
         self.start_episode()
         if self.p["lockstep"]:
-            self.create_timer(self.p["resend_after"] / 2, self.resend)
+            self.create_timer(self.p["resend_after"] / 2, self.resend, clock=steady)
         else:
-            self.create_timer(1.0 / self.p["control_rate"], self.realtime_tick)
+            self.create_timer(1.0 / self.p["control_rate"], self.realtime_tick, clock=steady)
         self.get_logger().info(f"sim ready: {tc.env_id}, lockstep={self.p['lockstep']}, "
                                f"{tc.total_steps} training steps")
 

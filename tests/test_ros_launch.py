@@ -1,0 +1,230 @@
+"""The ROS user's front door over real rclpy (loopback-only namespace): the plain launcher's
+single-pair run, its nodes never outliving it, a complete ``ros2 param dump`` on every node,
+status stamps and names, one-line config errors at node start."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+import graph
+from probe import Probe
+from rosnet import wait_until
+
+from gtmbmf_ros import launch
+from gtmbmf_ros.core.results import read_csv
+
+pytestmark = pytest.mark.ros
+ROOT = Path(__file__).resolve().parents[1]
+# the learner's cost pinned here (what the shipped file says is being tuned)
+LIGHT = {**graph.FAST, "updates_per_step": 1, "num_samples": 8, "eval_every": 2}
+
+
+def _sets(values: dict) -> list[str]:
+    out = []
+    for k, v in values.items():
+        out += ["--set", f"{k}={launch.ros_value(v)}"]
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+    return state != "Z"
+
+
+def _started(text: str) -> dict[str, int]:
+    return {m.group(1): int(m.group(2))
+            for m in re.finditer(r"^\[launch\] started (\S+) \(pid (\d+)\)$", text, re.M)}
+
+
+def _start_launcher(ros_env, out: Path, **values):
+    proc = ros_env.spawn_node("gtmbmf_ros.launch", ["--out", out, *_sets({**LIGHT, **values})])
+    text = ros_env.wait_output(proc, "[launch] started sim (pid", 60)
+    ros_env.wait_output(proc, "learner ready", 120)
+    return proc, _started(ros_env.output(proc) or text)
+
+
+def _all_gone(pids, timeout: float, ros_env) -> None:
+    wait_until(lambda: not any(_alive(p) for p in pids), timeout,
+               msg=lambda: f"nodes still running: {[p for p in pids if _alive(p)]}\n"
+               + ros_env.all_output())
+
+
+def test_single_pair_run_ends_and_its_nodes_stop(ros_env, tmp_path):
+    """The `make run` path (packaged params file, one pair) with a short budget."""
+    out = tmp_path / "run"
+    proc = ros_env.spawn_node("gtmbmf_ros.launch",
+                              ["--out", out, *_sets({**LIGHT, "total_steps": 400})])
+    assert proc.wait(300) == 0, ros_env.all_output()
+    text = ros_env.output(proc)
+    pids = _started(text)
+    assert set(pids) == {"learner", "policy", "sim"}, text
+    _all_gone(pids.values(), 10, ros_env)      # sim and policy stopped with the run
+    rows = read_csv(out / "episodes.csv")
+    assert [int(r["env_steps"]) for r in rows] == [200, 400]
+    assert len(read_csv(out / "evals.csv")) == 2
+    assert text.rstrip().endswith(f"[launch] done (learner exit code 0); outputs in {out}/: "
+                                  "episodes.csv, evals.csv, curve.png, checkpoint.pt"), text
+
+
+def test_a_dying_sim_stops_the_graph(ros_env, tmp_path):
+    out = tmp_path / "run"
+    proc, pids = _start_launcher(ros_env, out, total_steps=100_000)
+    os.kill(pids["sim"], signal.SIGKILL)
+    assert proc.wait(60) == 1, ros_env.all_output()
+    text = ros_env.output(proc)
+    assert f"[launch] sim exited with {-signal.SIGKILL}; stopping the graph" in text
+    _all_gone(pids.values(), 10, ros_env)
+    assert "[launch] done (learner exit code 1)" in text
+
+
+def test_sighup_stops_the_graph_like_sigint(ros_env, tmp_path):
+    out = tmp_path / "run"
+    proc, pids = _start_launcher(ros_env, out, total_steps=100_000)
+    proc.send_signal(signal.SIGHUP)                     # the terminal was closed
+    assert proc.wait(60) == 130, ros_env.all_output()
+    _all_gone(pids.values(), 10, ros_env)
+    assert (out / "checkpoint.pt").is_file()             # the learner closed cleanly
+    assert f"signal {int(signal.SIGHUP)}: stopping the graph" in ros_env.output(proc)
+
+
+def test_sigkill_of_the_launcher_takes_its_nodes(ros_env, tmp_path):
+    out = tmp_path / "run"
+    proc, pids = _start_launcher(ros_env, out, total_steps=100_000)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(10)
+    _all_gone(pids.values(), 30, ros_env)               # SIGTERM through PR_SET_PDEATHSIG
+    assert (out / "checkpoint.pt").is_file()             # ... so the learner still saved
+
+
+def test_a_node_started_alone_keeps_running_after_its_run(ros_env, tmp_path):
+    """Started by a parent that exits at once, with no launcher: it outlives its parent and
+    its own run (real time, no learner), as ROS nodes do."""
+    log = tmp_path / "sim.log"
+    starter = ros_env.spawn_code(
+        "import subprocess, sys\n"
+        "p = subprocess.Popen([sys.executable, '-m', 'gtmbmf_ros.nodes.sim', '--ros-args', "
+        f"'--params-file', {str(graph.PARAMS)!r}, '-p', 'lockstep:=false', "
+        "'-p', 'control_rate:=200.0', '-p', 'total_steps:=40', '-p', 'eval_every:=0'], "
+        f"stdout=open({str(log)!r}, 'wb'), stderr=subprocess.STDOUT)\n"
+        "print('STARTED', p.pid, flush=True)\n", name="starter")
+    assert starter.wait(30) == 0, ros_env.all_output()
+    pid = int(re.search(r"STARTED (\d+)", ros_env.output(starter)).group(1))
+    try:
+        wait_until(lambda: "run complete" in log.read_text() or not _alive(pid), 90,
+                   msg=lambda: log.read_text())
+        time.sleep(2.0)
+        assert _alive(pid), log.read_text()
+        assert "run complete: 40 training steps" in log.read_text()
+    finally:
+        if _alive(pid):
+            os.kill(pid, signal.SIGINT)
+            wait_until(lambda: not _alive(pid), 20, msg="the sim to stop on SIGINT")
+
+
+def _param_client_calls(probe, node: str):
+    from rcl_interfaces.msg import Parameter, ParameterType
+    from rcl_interfaces.srv import (DescribeParameters, GetParameters, ListParameters,
+                                    SetParameters)
+    names = probe.call(ListParameters, f"{node}/list_parameters",
+                       ListParameters.Request()).result.names
+    values = probe.call(GetParameters, f"{node}/get_parameters",
+                        GetParameters.Request(names=list(names))).values
+    described = probe.call(DescribeParameters, f"{node}/describe_parameters",
+                           DescribeParameters.Request(names=list(names))).descriptors
+    return names, values, described, Parameter, ParameterType, SetParameters
+
+
+@pytest.mark.parametrize("nodes", [("learner", "policy", "sim")])
+def test_param_dump_then_reload_on_every_node(ros_env, tmp_path, nodes):
+    """What `ros2 param dump` does: list, then get every parameter in ONE request (rclpy
+    answers nothing if one has no value); then set the dumped values back (read-only ones
+    left out), as `ros2 param load` of the dump does: nothing refused."""
+    # the sim waits for a recorder on its topics, and this one records elsewhere: no training
+    graph.start(ros_env, tmp_path, nodes=nodes, total_steps=100_000, wait_for_recorder=True)
+    ros_env.spawn_node("gtmbmf_ros.nodes.recorder",
+                       ["--ros-args", "-p", f"record_dir:={tmp_path / 'bags'}",
+                        "-r", "__ns:=/elsewhere"])
+    probe = Probe(ros_env.domain_id)
+    try:
+        for node in ("/learner", "/policy", "/sim", "/elsewhere/recorder"):
+            names, values, described, Parameter, PT, SetParameters = \
+                wait_until(lambda: _try(_param_client_calls, probe, node), 120,
+                           msg=lambda: ros_env.all_output())
+            assert len(names) > 3 and len(values) == len(names), (node, len(values))
+            unset = [n for n, v in zip(names, values) if v.type == PT.PARAMETER_NOT_SET]
+            assert not unset, (node, unset)
+            writable = [Parameter(name=n, value=v) for n, v, d in
+                        zip(names, values, described) if not d.read_only]
+            assert writable, node
+            results = probe.call(SetParameters, f"{node}/set_parameters",
+                                 SetParameters.Request(parameters=writable)).results
+            refused = [(p.name, r.reason) for p, r in zip(writable, results) if not r.successful]
+            assert not refused, (node, refused)
+            if node == "/learner":
+                assert "prefill_bags" in names and "stage" in names
+    finally:
+        probe.close()
+
+
+def _try(fn, *args):
+    try:
+        return fn(*args)
+    except TimeoutError:
+        return None
+
+
+def test_status_is_stamped_and_named_by_the_node(ros_env, tmp_path):
+    probe = Probe(ros_env.domain_id)
+    try:
+        probe.listen("sim_status")
+        probe.listen("policy_status")
+        args = graph.ros_args({"out_dir": str(tmp_path)})
+        ros_env.spawn_node("gtmbmf_ros.nodes.sim",
+                           [*args, "-p", "use_sim_time:=true", "-p", "wait_for_learner:=false"])
+        ros_env.spawn_node("gtmbmf_ros.nodes.policy", [*args, "-p", "wait_for_weights:=false"])
+
+        def stamped(key):
+            msgs = [m for m in probe.messages(key) if m.header.stamp.sec or
+                    m.header.stamp.nanosec]
+            return msgs[-1] if msgs and _value(msgs[-1], "sim_steps", "actions") > 20 else None
+        sim = wait_until(lambda: stamped("sim_status"), 90, msg=ros_env.all_output)
+        pol = wait_until(lambda: stamped("policy_status"), 90, msg=ros_env.all_output)
+    finally:
+        probe.close()
+    assert sim.status[0].name == "/sim" and pol.status[0].name == "/policy"
+    sim_t = sim.header.stamp.sec + sim.header.stamp.nanosec * 1e-9
+    assert 0 < sim_t < 3600                              # sim time (use_sim_time), not wall
+    pol_t = pol.header.stamp.sec + pol.header.stamp.nanosec * 1e-9
+    assert abs(pol_t - time.time()) < 120                # wall time without use_sim_time
+
+
+def _value(msg, *keys) -> int:
+    kv = {k.key: k.value for st in msg.status for k in st.values}
+    return next(int(kv[k]) for k in keys if k in kv)
+
+
+@pytest.mark.parametrize("args,reason", [
+    (["-p", "seed:=ten"], "seed: wrong type (expected int)"),
+    (["-p", "eval_episodes:=0"], "eval_episodes:"),
+    (["-p", "max_lag:=-1"], "max_lag:"),
+    ("null-block", "Couldn't parse params file"),
+])
+def test_node_config_error_is_one_line(ros_env, tmp_path, args, reason):
+    if args == "null-block":
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("/sim:\n  ros__parameters:\n")
+        args = ["--params-file", str(bad)]
+    proc = ros_env.spawn_node("gtmbmf_ros.nodes.sim", ["--ros-args", *args])
+    assert proc.wait(60) == 2, ros_env.all_output()
+    text = ros_env.output(proc)
+    ours = [line for line in text.splitlines() if line.startswith("sim: refusing to start:")]
+    assert len(ours) == 1 and reason in ours[0], text
+    assert "Traceback" not in text and len(text.strip().splitlines()) <= 2, text
