@@ -303,20 +303,32 @@ class Graph:
                 p.kill()
                 p.wait()
 
-    def wait(self, main: str, stop: threading.Event) -> int | None:
+    def wait(self, main: str, stop: threading.Event) -> tuple[str, int] | None:
         """Block until ``main`` exits, any other node exits (a sim or policy never ends by
-        itself, so that is a failure), or ``stop`` is set; ``main``'s exit code, or 1."""
+        itself, so that is a failure), or ``stop`` is set: (name, exit code) of the node
+        that ended, None on ``stop``."""
         while not stop.is_set():
             for name, p in self.procs.items():
                 code = p.poll()
                 if code is None:
                     continue
-                if name == main:
-                    return code
-                say(f"[launch] {name} exited with {code}; stopping the graph\n")
-                return code or 1
+                if name != main:
+                    say(f"[launch] {name} exited with {code}; stopping the graph\n")
+                return name, code
             stop.wait(0.2)
         return None
+
+
+def exit_status(ended: tuple[str, int] | None, main: str = "learner") -> tuple[int, str]:
+    """The launcher's exit status and the closing line's account of how the run ended:
+    ``main``'s status (128 + N if signal N killed it), 1 if another node ended the run,
+    130 if a signal stopped the launcher."""
+    if ended is None:
+        return 130, "stopped by a signal"
+    name, code = ended
+    if name != main:
+        return 1, f"{name} exited with {code}"
+    return (128 - code if code < 0 else code), f"{main} exit code {code}"
 
 
 def _truthy(value: str) -> bool:
@@ -372,10 +384,11 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return args
 
 
-def outputs_line(out: Path, code: int | None) -> str:
+def outputs_line(out: Path, how: str) -> str:
+    """The closing line: how the run ended, and only the outputs that exist."""
     found = [name for name in OUTPUTS if (out / name).is_file()]
     what = f"outputs in {out}/: {', '.join(found)}" if found else f"no outputs in {out}/"
-    return f"[launch] done (learner exit code {code}); {what}\n"
+    return f"[launch] done ({how}); {what}\n"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -405,11 +418,10 @@ def main(argv: list[str] | None = None) -> int:
         f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}{pairs}\n")
     graph = Graph()
     graph.start(run.plan, env)
-    code = graph.wait("learner", stop)
+    ended = graph.wait("learner", stop)
     graph.stop()
-    if code is None:
-        code = 130        # stopped by a signal
-    say(outputs_line(run.out, code))
+    code, how = exit_status(ended)
+    say(outputs_line(run.out, how))
     return code
 
 

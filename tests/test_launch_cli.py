@@ -131,9 +131,17 @@ def test_dry_run_prints_the_commands_and_starts_nothing(tmp_path):
 
 
 def test_closing_line_lists_only_outputs_that_exist(tmp_path):
-    assert launch.outputs_line(tmp_path, 1) == \
+    assert launch.outputs_line(tmp_path, "learner exit code 1") == \
         f"[launch] done (learner exit code 1); no outputs in {tmp_path}/\n"
     (tmp_path / "episodes.csv").write_text("x")
     (tmp_path / "checkpoint.pt").write_text("x")
-    assert launch.outputs_line(tmp_path, 0).endswith(
+    assert launch.outputs_line(tmp_path, "learner exit code 0").endswith(
         f"outputs in {tmp_path}/: episodes.csv, checkpoint.pt\n")
+
+
+def test_exit_status_says_which_node_ended_the_run():
+    assert launch.exit_status(("learner", 0)) == (0, "learner exit code 0")
+    assert launch.exit_status(("learner", -9)) == (137, "learner exit code -9")
+    assert launch.exit_status(("sim", -9)) == (1, "sim exited with -9")
+    assert launch.exit_status(("policy", 0)) == (1, "policy exited with 0")
+    assert launch.exit_status(None) == (130, "stopped by a signal")

@@ -82,7 +82,7 @@ def test_a_dying_sim_stops_the_graph(ros_env, tmp_path):
     text = ros_env.output(proc)
     assert f"[launch] sim exited with {-signal.SIGKILL}; stopping the graph" in text
     _all_gone(pids.values(), 10, ros_env)
-    assert "[launch] done (learner exit code 1)" in text
+    assert "[launch] done (sim exited with -9); outputs in" in text
 
 
 def test_sighup_stops_the_graph_like_sigint(ros_env, tmp_path):
