@@ -228,3 +228,34 @@ def test_node_config_error_is_one_line(ros_env, tmp_path, args, reason):
     ours = [line for line in text.splitlines() if line.startswith("sim: refusing to start:")]
     assert len(ours) == 1 and reason in ours[0], text
     assert "Traceback" not in text and len(text.strip().splitlines()) <= 2, text
+
+
+def test_shipped_params_files_and_their_dumps_load_in_ros(ros_env, tmp_path):
+    """rcl itself reads every config/*.yaml and its full dump (`--ros-args --params-file`),
+    and a node declares every value in them without a refusal."""
+    from gtmbmf_ros.core import docgen
+
+    files = sorted((ROOT / "config").glob("*.yaml"))
+    for f in list(files):
+        dump = tmp_path / f"dump_{f.name}"
+        dump.write_text(docgen.dump(f))
+        files.append(dump)
+    code = (
+        "import sys, rclpy\n"
+        "from rclpy.node import Node\n"
+        "from gtmbmf_ros.core.config import Config\n"
+        "from gtmbmf_ros.core.node_params import NODES\n"
+        "from gtmbmf_ros.nodes.params import declare_config, declare_node_params\n"
+        "for f in sys.argv[1:]:\n"
+        "    rclpy.init(args=['x', '--ros-args', '--params-file', f])\n"
+        "    for name, spec in NODES.items():\n"
+        "        n = Node(name)\n"
+        "        cfg = Config()\n"
+        "        declare_config(n, cfg, spec.config)\n"
+        "        declare_node_params(n, spec.params)\n"
+        "        n.destroy_node()\n"
+        "    rclpy.shutdown()\n"
+        "    print('OK', f, flush=True)\n")
+    proc = ros_env.spawn_code(code, [str(f) for f in files], name="load")
+    assert proc.wait(120) == 0, ros_env.all_output()
+    assert ros_env.output(proc).count("OK ") == len(files), ros_env.output(proc)
