@@ -212,15 +212,27 @@ def _value(msg, *keys) -> int:
 
 
 @pytest.mark.parametrize("args,reason", [
-    (["-p", "seed:=ten"], "seed: wrong type (expected int)"),
+    (["-p", "seed:=ten"], "-p seed:=ten: seed: expected int, got str"),
+    (["-r", "badremap"], "Couldn't parse remap rule"),             # rcl's own refusal
     (["-p", "eval_episodes:=0"], "eval_episodes:"),
     (["-p", "max_lag:=-1"], "max_lag:"),
-    ("null-block", "Couldn't parse params file"),
+    (["-p", "horizn:=3"], "-p horizn:=3: horizn: unknown parameter (did you mean horizon?)"),
+    (["-p", "control_rate:=20"], "control_rate: 20 is an integer; ROS needs a float"),
+    ("typo", "bad.yaml: /**: horizn: unknown parameter"),
+    ("stage", "stage: 3 with horizon 10"),
+    ("null-block", "/sim: ros__parameters has no value"),
 ])
 def test_node_config_error_is_one_line(ros_env, tmp_path, args, reason):
+    """A node started on its own refuses what the launcher refuses (-p and params file)."""
+    bad = tmp_path / "bad.yaml"
     if args == "null-block":
-        bad = tmp_path / "bad.yaml"
         bad.write_text("/sim:\n  ros__parameters:\n")
+    elif args == "typo":
+        bad.write_text("/**:\n  ros__parameters:\n    horizn: 3\n")
+    elif args == "stage":
+        bad.write_text("/**:\n  ros__parameters:\n    horizon: 10\n/learner:\n"
+                       "  ros__parameters:\n    stage: 3\n")
+    if isinstance(args, str):
         args = ["--params-file", str(bad)]
     proc = ros_env.spawn_node("gtmbmf_ros.nodes.sim", ["--ros-args", *args])
     assert proc.wait(60) == 2, ros_env.all_output()
@@ -259,3 +271,29 @@ def test_shipped_params_files_and_their_dumps_load_in_ros(ros_env, tmp_path):
     proc = ros_env.spawn_code(code, [str(f) for f in files], name="load")
     assert proc.wait(120) == 0, ros_env.all_output()
     assert ros_env.output(proc).count("OK ") == len(files), ros_env.output(proc)
+
+
+def test_declare_refuses_an_override_its_spec_refuses(ros_env):
+    """The last line of defence (a value that reached the node another way, e.g. a
+    parameter override in code): declare() turns rclpy's refusals into one-line
+    ConfigErrors."""
+    code = (
+        "import rclpy\n"
+        "from rclpy.node import Node\n"
+        "from rclpy.parameter import Parameter\n"
+        "from gtmbmf_ros.core.config import spec_by_name\n"
+        "from gtmbmf_ros.core.spec import ConfigError\n"
+        "from gtmbmf_ros.nodes.params import declare\n"
+        "rclpy.init()\n"
+        "for name, value in (('seed', 'ten'), ('eval_episodes', 0), ('actor_lr', 1)):\n"
+        "    n = Node('x', parameter_overrides=[Parameter(name, value=value)])\n"
+        "    try:\n"
+        "        declare(n, spec_by_name()[name])\n"
+        "    except ConfigError as exc:\n"
+        "        assert '\\n' not in str(exc) and str(exc).startswith(name + ':'), exc\n"
+        "        print('REFUSED', exc, flush=True)\n"
+        "    n.destroy_node()\n"
+        "rclpy.shutdown()\n")
+    proc = ros_env.spawn_code(code, name="declare")
+    assert proc.wait(60) == 0, ros_env.all_output()
+    assert ros_env.output(proc).count("REFUSED ") == 3, ros_env.output(proc)

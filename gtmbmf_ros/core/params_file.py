@@ -209,6 +209,38 @@ def read_params_file(path: str | Path) -> RosParams:
         raise ConfigError(f"{path}: {exc}") from None
 
 
+def check_ros_args(argv: list[str], node: str | None) -> None:
+    """Validate what a node is started with (``--ros-args --params-file F -p name:=value``)
+    as the launcher would: ConfigError (one line) for a params file it refuses, an unknown
+    name (a typo) or a value that does not fit ``node``'s spec. A ``-p`` for a parameter of
+    another node is left alone (one list of ``-p`` often goes to every node)."""
+    in_ros, args = False, iter(argv)
+    for arg in args:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg == "--params-file":
+            read_params_file(next(args, ""))
+        elif in_ros and arg in ("-p", "--param"):
+            item = next(args, "")
+            name, _, text = item.partition(":=")
+            target, _, name = name.rpartition(":")      # -p sim:lockstep:=false
+            if target and target.strip("/").rsplit("/", 1)[-1] != node:
+                continue
+            try:
+                value = yaml.safe_load(text)
+            except yaml.YAMLError:
+                continue                                  # rcl says what is wrong with it
+            if name not in all_names():
+                raise ConfigError(f"-p {item}: {_unknown(name)}")
+            has = node in NODES and (name in NODES[node].own() or name in BUILTIN or (
+                name in spec_by_name() and NODES[node].reads(name)))
+            reason = check_setting(name, value, node, strict_float=True) if has else None
+            if reason:
+                raise ConfigError(f"-p {item}: {reason}")
+
+
 def check_start(cfg: Config, stage: int | None) -> str | None:
     """Why a start ``stage`` (the learner's) does not fit the configured horizon and algo,
     judged by the rule the learner applies to a live change, or None."""

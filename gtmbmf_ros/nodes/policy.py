@@ -84,7 +84,7 @@ class PolicyNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(PolicyNode, args)
+    return run_node(PolicyNode, args, name="policy")
 
 
 if __name__ == "__main__":

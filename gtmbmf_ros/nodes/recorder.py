@@ -19,6 +19,7 @@ from rclpy.node import Node
 from ..bags import topic_spec
 from ..bags.writer import RunRecorder, qos_from_rclpy
 from ..core.node_params import RECORDER_PARAMS
+from ..core.spec import ConfigError
 from ..wire import import_interface
 from .params import declare_node_params
 
@@ -67,9 +68,8 @@ class RecorderNode(Node):
         run_id = run_id or time.strftime("run_%Y%m%d-%H%M%S")
         try:
             self.run_dir = run_folder(record_dir, run_id)
-        except ValueError as exc:
-            self.get_logger().fatal(f"refusing to start: {exc}")
-            raise SystemExit(f"recorder: refusing to start: {exc}") from None
+        except ValueError as exc:     # run_node prints it as one line, exit status 2
+            raise ConfigError(str(exc)) from None
 
         self._subs, specs = [], {}
         for entry in topics:
@@ -111,7 +111,7 @@ class RecorderNode(Node):
 def main(args=None) -> int:
     from .runtime import run_node
 
-    return run_node(RecorderNode, args)
+    return run_node(RecorderNode, args, name="recorder")
 
 
 if __name__ == "__main__":

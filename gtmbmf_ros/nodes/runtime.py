@@ -14,6 +14,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from ..core.node_params import NODES
+from ..core.params_file import check_ros_args
 from ..core.spec import ConfigError
 
 EXIT_CONFIG = 2          # as the trainer and the launcher: the input was refused
@@ -25,20 +27,23 @@ def _one_line(text: str) -> str:
     return re.sub(r",? at /\S+:\d+", "", " ".join(str(text).split()))
 
 
-def run_node(make: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(make: Callable[[], Node], args: list[str] | None = None,
+             name: str | None = None) -> int:
     """Create the node and spin until SIGINT/SIGTERM/SIGHUP or until it sets ``exit_code``.
 
     Signals only set a flag: a KeyboardInterrupt must never land in the middle of a callback
     (a checkpoint or bag write). The loop then ends and the node's ``close()`` (final
     checkpoint, files) runs on every way out. A node ends its own run (the learner at
-    ``total_steps``) by setting ``exit_code``. A params file ROS cannot parse or a parameter
-    value its spec refuses stops the node before it starts: one line on stderr, exit 2.
+    ``total_steps``) by setting ``exit_code``. A params file or ``-p`` that the launcher would
+    refuse (``core.params_file``), one ROS cannot parse, or a value the node's spec refuses
+    stops the node before it starts: one line on stderr, exit 2.
     """
     argv = sys.argv if args is None else args
-    who = Path(argv[0]).stem if argv else "node"
+    who = name or (Path(argv[0]).stem if argv else "node")   # the node's spec name
     try:
+        check_ros_args(list(argv[1:]), who if who in NODES else None)
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except _rclpy.RCLError as exc:     # e.g. a params file rcl cannot parse
+    except (ConfigError, _rclpy.RCLError) as exc:   # e.g. a params file rcl cannot parse
         print(f"{who}: refusing to start: {_one_line(exc)}", file=sys.stderr, flush=True)
         return EXIT_CONFIG
     stop = threading.Event()

@@ -299,7 +299,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(SimNode, args)
+    return run_node(SimNode, args, name="sim")
 
 
 if __name__ == "__main__":
