@@ -8,9 +8,10 @@ from .errors import CAUSES, SchemaError, WireError
 from .qos import QosSpec
 from .schema import (Segment, TopicSchema, import_interface, load_schema, read_schema, schema_dir,
                      schema_names)
-from .status import decode_status, encode_status
+from .status import decode_status, encode_status, node_status
 from .weights import decode_weights, encode_weights
 
 __all__ = ["CAUSES", "DropCounter", "QosSpec", "SchemaError", "Segment", "TopicSchema",
            "WireError", "decode_status", "decode_weights", "encode_status", "encode_weights",
-           "import_interface", "load_schema", "read_schema", "schema_dir", "schema_names"]
+           "import_interface", "load_schema", "node_status", "read_schema", "schema_dir",
+           "schema_names"]
