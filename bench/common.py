@@ -13,7 +13,8 @@ def run_training(config: str, overrides: dict, out: Path) -> list[dict]:
     """Train (or reuse a finished run in ``out``: the benches are resumable) and return evals."""
     done = out / "done.json"
     if not done.exists():
-        cfg = load_config(config, {**overrides, "resume": True})
+        cfg = load_config(config, {**overrides, "resume": (out / "checkpoint.pt").exists(),
+                                   "overwrite": not (out / "checkpoint.pt").exists()})
         Trainer(cfg, out, quiet=True).train()
         done.write_text(json.dumps(overrides))
     return read_csv(out / "evals.csv")

@@ -40,7 +40,7 @@ def run_returns(run: Path, episodes: int, seed_base: int) -> tuple[str, int, np.
     agent = Agent(*env_spaces(env), cfg, seed=cfg.trainer.seed)
     agent.load_state_dict(payload["agent"])
     returns = episode_returns(lambda o: agent.act(o, explore=False), env, episodes, seed_base)
-    return cfg.schedule.algo, int(payload["progress"]["env_steps"]), np.asarray(returns)
+    return cfg.schedule.algo, int(payload["agent"]["counters"]["env_steps"]), np.asarray(returns)
 
 
 def sem(returns: np.ndarray) -> float:

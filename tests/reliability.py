@@ -95,6 +95,13 @@ def buffer_matrix(ckpt: dict) -> np.ndarray:
                            d["truncated"].numpy().reshape(-1, 1)], 1)
 
 
+def source_counts(ckpt: dict) -> dict:
+    """Per source, the training budget a checkpoint holds (train_episodes, train_steps,
+    ingested)."""
+    return {ns: {k: v[k] for k in ("train_episodes", "train_steps", "ingested")}
+            for ns, v in ckpt["session"]["sources"].items()}
+
+
 def sigkill(p: subprocess.Popen) -> None:
     """SIGKILL the process group (a node is spawned in its own session) and reap it."""
     try:

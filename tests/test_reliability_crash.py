@@ -26,7 +26,7 @@ import torch
 import graph
 from probe import Probe
 from reliability import (DIMS, Rows, TransitionLink, buffer_matrix, clear, row_matrix,
-                         sigkill, until)
+                         sigkill, source_counts, until)
 
 from gtmbmf_ros.core.checkpoint import FORMAT, load_checkpoint, save_checkpoint
 from gtmbmf_ros.core.results import read_csv
@@ -37,7 +37,7 @@ EP_LEN = 25
 SEED = 20240611
 PARAMS = {"total_steps": 10**9, "checkpoint_every": 1, "status_period": 0.2,
           "pretrain_episodes": 5, "horizon": 3, "reduce_every": 10, "learning_starts": 40,
-          "random_steps": 60, "weights_every": 7, "resume": True, "eval_every": 0,
+          "random_steps": 60, "weights_every": 7, "eval_every": 0,
           "updates_per_step": 1}
 
 
@@ -60,7 +60,7 @@ def check_checkpoint(ckpt: dict) -> None:
     assert n % EP_LEN == 0, f"buffer holds {n} rows: a checkpoint in mid-episode"
     assert a["counters"]["env_steps"] == n == a["buffer"]["added"]
     assert a["schedule"]["episode"] == n // EP_LEN
-    src = ckpt["learner"]["sources"]["."]
+    src = source_counts(ckpt)["."]
     assert src == {"train_episodes": n // EP_LEN, "train_steps": n, "ingested": n}
     updates = a["counters"]["updates"] * ckpt["config"]["learn"]["updates_per_step"]
     # updates_per_step critic and actor steps per update: a resumed optimiser that lost its
@@ -88,8 +88,12 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
         #                    clear it, so that ready() sees the new learner's first messages
         before = link.matched_total()
         clear(probe, "learner_status", "learner_progress", "actor_weights")
-        p = ros_env.spawn_node("gtmbmf_ros.nodes.learner",
-                               graph.ros_args({**graph.FAST, **PARAMS, "out_dir": str(out)}))
+        # resume once there is a checkpoint; before it, replace what a learner killed before
+        # its first checkpoint left
+        resume = (out / "checkpoint.pt").exists()
+        p = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
+            {**graph.FAST, **PARAMS, "out_dir": str(out), "resume": resume,
+             "overwrite": not resume}))
         return p, before
 
     def ready(p, before) -> dict:
@@ -110,7 +114,7 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
                   "horizon": a["schedule"]["horizon"], "buffer_size": a["buffer"]["data"]
                   ["obs"].shape[0], "env_steps": a["counters"]["env_steps"],
                   "updates": a["counters"]["updates"],
-                  "weights_version": last["learner"]["weights_version"] + 1}
+                  "weights_version": last["session"]["weights_version"] + 1}
         assert {k: int(status[k]) for k in expect} == expect, ros_env.output(p)
         # the actor it publishes at start-up is the checkpoint's, tensor for tensor
         w = until(lambda: [m for m in probe.messages("actor_weights")
@@ -182,7 +186,7 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
         if prev is not None:
             for key in ("env_steps", "updates"):     # never backwards
                 assert ckpt["agent"]["counters"][key] >= prev["agent"]["counters"][key]
-            assert ckpt["learner"]["weights_version"] >= prev["learner"]["weights_version"]
+            assert ckpt["session"]["weights_version"] >= prev["session"]["weights_version"]
             assert np.array_equal(new_rows[:n_prev], buffer_matrix(prev)), "rows rewritten"
             if new_rows.shape[0] > n_prev:         # the optimisers went on counting
                 assert max(opt_steps(ckpt, "opt_critic")) > \

@@ -36,7 +36,7 @@ TOTAL = 1400                     # 7 training episodes of 200 steps
 # (process start, torch and rclpy imports), and running on is a different path from the one
 # this test checks (the lost episode is run again, from its start)
 RUN = {"total_steps": TOTAL, "eval_every": 2, "eval_episodes": 1, "updates_per_step": 1,
-       "checkpoint_every": 1, "resume": True, "resync_after": RECOVER_S}
+       "checkpoint_every": 1, "resync_after": RECOVER_S}
 
 
 @pytest.fixture
@@ -146,11 +146,12 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     mid_episode(probe, cut2["episode"] + 1, "a later training episode")
     sigkill(procs["learner"])
     killed_at = time.monotonic()
-    saved = load_checkpoint(tmp_path / "checkpoint.pt")["learner"]["sources"]["."]
+    saved = load_checkpoint(tmp_path / "checkpoint.pt")["session"]["sources"]["."]
     lost_ep = saved["train_episodes"]        # the episode in progress: its start is lost
     n_before = len(probe.messages("transition"))
     time.sleep(1.0)
-    procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", args)
+    procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
+        {**graph.FAST, **RUN, "out_dir": str(tmp_path), "resume": True}))
     again = probe.wait_for(      # (a transition or two may still have been in flight)
         lambda: next((t for t in probe.messages("transition")[n_before:]
                       if not t["eval"] and t["step"] == 0), None), RECOVER_S,
@@ -167,7 +168,7 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert procs["learner"].wait(240) == 0, ros_env.all_output()
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert ck["agent"]["counters"]["env_steps"] == TOTAL
-    assert ck["learner"]["sources"]["."]["train_steps"] == TOTAL
+    assert ck["session"]["sources"]["."]["train_steps"] == TOTAL
     # the buffer holds every training transition the sims sent but the abandoned start of
     # the episode the learner lost (it was run again), in order
     sent = train(probe)

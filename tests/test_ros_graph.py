@@ -48,8 +48,8 @@ def test_three_node_training_run(ros_env, probe, tmp_path):
     sch = Schedule(ScheduleConfig(pretrain_episodes=1, horizon=2, reduce_every=1))
     expected = []
     for _ in range(4):
+        expected.append((sch.stage, sch.horizon))      # the stage and H it ran at
         sch.end_episode()
-        expected.append((sch.stage, sch.horizon))
     rows = read_csv(tmp_path / "episodes.csv")
     assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == expected
     assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]

@@ -36,6 +36,7 @@ import torch
 
 import graph
 import rosnet
+from reliability import source_counts
 
 from gtmbmf_ros.core.checkpoint import load_checkpoint
 from gtmbmf_ros.core.results import read_csv
@@ -208,7 +209,7 @@ def test_learner_and_two_sim_hosts(ros_env, hosts, tmp_path):
     assert Counter(hits) == Counter(key.values()), "not every transition exactly once"
     for h in HOSTS:
         assert [i for s, i in hits if s == h] == list(range(RUN["total_steps"])), h
-    assert ckpt["learner"]["sources"] == {
+    assert source_counts(ckpt) == {
         ns: {"train_episodes": 2, "train_steps": 400, "ingested": 400} for ns in HOSTS.values()}
     assert Counter(r["source"] for r in read_csv(tmp_path / "run" / "episodes.csv")) == \
         {ns: 2 for ns in HOSTS.values()}

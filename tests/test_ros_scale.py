@@ -17,6 +17,7 @@ import yaml
 
 import graph
 from probe import Probe
+from reliability import source_counts
 
 from gtmbmf_ros import launch
 from gtmbmf_ros.core.checkpoint import load_checkpoint
@@ -135,7 +136,7 @@ def test_two_pairs_one_learner(ros_env, tmp_path):
     assert int(buf["truncated"].sum()) == 4                  # four 200-step episodes
 
     # per-source bookkeeping
-    assert ckpt["learner"]["sources"] == {
+    assert source_counts(ckpt) == {
         ns: {"train_episodes": 2, "train_steps": 400, "ingested": 400} for ns in SOURCES}
     rows_ep = read_csv(tmp_path / "episodes.csv")
     assert Counter(r["source"] for r in rows_ep) == {ns: 2 for ns in SOURCES}
@@ -146,8 +147,8 @@ def test_two_pairs_one_learner(ros_env, tmp_path):
     sch = Schedule(ScheduleConfig(pretrain_episodes=1, horizon=2, reduce_every=1))
     expected = []
     for _ in range(4):
+        expected.append((sch.stage, sch.horizon))      # the stage and H it ran at
         sch.end_episode()
-        expected.append((sch.stage, sch.horizon))
     assert [(int(r["stage"]), int(r["horizon"])) for r in rows_ep] == expected
     assert [int(r["episode"]) for r in rows_ep] == [0, 1, 2, 3]
     evals = read_csv(tmp_path / "evals.csv")

@@ -8,6 +8,7 @@ the next update.
 from __future__ import annotations
 
 import copy
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -151,10 +152,11 @@ class Agent:
 
     # -- live changes --------------------------------------------------------------------
     def set_param(self, name: str, value) -> None:
-        """Apply a validated live change (config field, or the schedule's stage/horizon)."""
+        """Apply a live change of a config field (validated by ``Session.set_params``; checked
+        again here, so a direct caller cannot break the config). The stage and the live H are
+        the schedule's state, not config fields: ``Session.set_params`` moves them."""
         if name in ("stage", "horizon"):
-            self.schedule.set(**{name: int(value)})
-            return
+            raise ValueError(f"{name} is the schedule's state: set it with Session.set_params")
         self.cfg.set_flat(name, value)
         if name in LR_FIELDS:
             for group in getattr(self, LR_FIELDS[name]).param_groups:
@@ -164,15 +166,18 @@ class Agent:
     def actor_state(self) -> dict[str, torch.Tensor]:
         return {k: v.detach().clone() for k, v in self.actor.state_dict().items()}
 
-    def state_dict(self) -> dict:
+    def state_dict(self, exclude_rows: Sequence[int] = ()) -> dict:
+        """Everything learned and counted. ``exclude_rows``: buffer row numbers to leave out
+        (an open episode's), counted out of ``env_steps`` too; the networks keep what they
+        learned from them. Tensors are the live ones: copy before training goes on."""
         nets = ("actor", "critic", "actor_t", "critic_t", "model",
                 "opt_actor", "opt_critic", "opt_model")
         return {
             **{n: getattr(self, n).state_dict() for n in nets},
-            "buffer": self.buffer.state_dict(),
+            "buffer": self.buffer.state_dict(exclude=exclude_rows),
             "schedule": self.schedule.state_dict(),
-            "counters": {"env_steps": self.env_steps, "updates": self.updates,
-                         "critic_steps": self.critic_steps},
+            "counters": {"env_steps": self.env_steps - len(set(exclude_rows)),
+                         "updates": self.updates, "critic_steps": self.critic_steps},
             "rng": {"numpy": self.rng.bit_generator.state, "planner": self.gen.get_state(),
                     "torch": torch.get_rng_state()},
         }

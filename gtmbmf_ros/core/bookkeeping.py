@@ -1,8 +1,7 @@
-"""Per-source episode bookkeeping for a learner fed by messages (no ROS here).
+"""Per-source stream bookkeeping for a learning session (no ROS here).
 
 A transition stream can lose messages, restart (a sim restarted mid-episode) or be reset; this
-turns it into the same ``observe / update / end_episode`` calls the in-process trainer makes,
-and says what happened to each row.
+holds what the session knows about one stream, and classifies each row by its sequence number.
 """
 from __future__ import annotations
 
@@ -11,17 +10,26 @@ from dataclasses import dataclass, field
 
 @dataclass
 class SourceState:
-    """What the learner knows about one sim (one namespace)."""
+    """What the session knows about one source's stream (one sim, or the trainer's env)."""
 
     ingested: int = 0            # training transitions put in the buffer
     last_seq: int | None = None
     lost: int = 0                # gaps in seq (reliable topics should show 0)
+    restarts: int = 0            # times seq went back (the sim restarted)
+    broken_episodes: int = 0     # episodes closed because the stream moved on (restart/reset)
     open_episode: int | None = None
     open_eval: bool = False
     ep_return: float = 0.0
     ep_length: int = 0
-    broken_episodes: int = 0     # episodes closed because the stream moved on (restart/reset)
+    # buffer row numbers (ReplayBuffer.added at insertion) of the open training episode: a
+    # checkpoint leaves them out, so it only ever holds whole episodes
+    open_rows: list = field(default_factory=list)
     eval_returns: list = field(default_factory=list)
+
+    def close_episode(self) -> None:
+        self.open_episode, self.open_eval = None, False
+        self.ep_return, self.ep_length = 0.0, 0
+        self.open_rows = []
 
 
 def check_sequence(src: SourceState, seq: int) -> str:

@@ -2,10 +2,12 @@
 
 ``torch.load(weights_only=True)`` only rebuilds tensors and plain containers, so a foreign or
 malicious file cannot run code; a missing format marker or a torn file is refused with a clear
-error instead of being half-loaded.
+error instead of being half-loaded. What a checkpoint holds is the learning session's business
+(``core/session.py``); this module only moves bytes safely.
 """
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from pathlib import Path
@@ -13,24 +15,59 @@ from typing import Any
 
 import torch
 
-FORMAT = "gtmbmf_ros-checkpoint-v1"
+FORMAT = "gtmbmf_ros-checkpoint-v2"
+# v1: the in-process trainer ("progress") and the learner node ("learner") wrote different
+# payloads under this marker; the session still reads both.
+OLD_FORMATS = ("gtmbmf_ros-checkpoint-v1",)
+NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
 
 
 class CheckpointError(RuntimeError):
     """The file is not a complete gtmbmf_ros checkpoint."""
 
 
+class CheckpointWriteError(OSError):
+    """The checkpoint could not be written; the previous file (if any) is untouched."""
+
+    def __str__(self) -> str:       # the one line, without OSError's "[Errno 28]" prefix
+        return self.strerror or super().__str__()
+
+
+class _Writer:
+    """Hands torch.save an unbuffered Python file object: torch then raises the OSError of a
+    failed write (a full disk) instead of its own 'unexpected pos' enforce message."""
+
+    def __init__(self, f) -> None:
+        self.f = f
+
+    def write(self, data) -> int:
+        return self.f.write(data)
+
+    def flush(self) -> None:
+        self.f.flush()
+
+
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
-    """Atomically replace ``path`` with ``payload`` (a reader sees the old or the new file)."""
+    """Atomically replace ``path`` with ``payload`` (a reader sees the old or the new file).
+
+    Raises :class:`CheckpointWriteError` with one line (``no space left writing <file>;
+    previous checkpoint kept``) when the disk is full; the temp file is removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save({"format": FORMAT, **payload}, f)
-            f.flush()
+        with os.fdopen(fd, "wb", buffering=0) as f:
+            torch.save({"format": FORMAT, **payload}, _Writer(f))
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        kept = "previous checkpoint kept" if path.exists() else "no previous checkpoint"
+        if exc.errno in NO_SPACE:
+            raise CheckpointWriteError(exc.errno, f"no space left writing {path}; {kept}") \
+                from None
+        raise CheckpointWriteError(exc.errno, f"cannot write {path} "
+                                   f"({exc.strerror or exc}); {kept}") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -39,6 +76,12 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
         os.fsync(dir_fd)
     finally:
         os.close(dir_fd)
+
+
+def stale_temps(path: str | Path) -> list[Path]:
+    """Temp files that save_checkpoint(path) left behind when killed mid-write (never read)."""
+    path = Path(path)
+    return sorted(path.parent.glob(f".{path.name}.*.tmp"))
 
 
 def _reason(exc: Exception) -> str:
@@ -51,7 +94,8 @@ def _reason(exc: Exception) -> str:
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """Load a checkpoint written by :func:`save_checkpoint`, refusing anything else."""
+    """Load a checkpoint written by :func:`save_checkpoint` (this format or an older one),
+    refusing anything else."""
     path = Path(path)
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
@@ -60,6 +104,6 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
     except Exception as exc:  # torn, corrupt, or would need arbitrary unpickling
         raise CheckpointError(f"{path}: not a loadable gtmbmf_ros checkpoint "
                               f"({_reason(exc)})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+    if not isinstance(payload, dict) or payload.get("format") not in (FORMAT, *OLD_FORMATS):
         raise CheckpointError(f"{path}: not a gtmbmf_ros checkpoint (format marker missing)")
     return payload

@@ -138,8 +138,11 @@ class TrainerConfig:
                         read_only=True)
     checkpoint_every: int = knob(10, "Write a checkpoint every this many episodes (0: never).",
                                  0, 1_000_000)
-    resume: bool = knob(False, "Continue from out_dir/checkpoint.pt if it exists.",
-                        read_only=True)
+    resume: bool = knob(False, "Continue the run in out_dir from its checkpoint.pt (refused "
+                        "if there is none).", read_only=True)
+    overwrite: bool = knob(False, "Start a new run in an out_dir that holds a previous one, "
+                           "replacing its CSVs and checkpoint (without it, or resume, such a "
+                           "start is refused).", read_only=True)
     threads: int = knob(1, "torch intra-op threads (small MLPs run fastest on 1).", 1, 64,
                         read_only=True)
 

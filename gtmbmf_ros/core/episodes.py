@@ -33,6 +33,11 @@ class EpisodePlan:
     def steps_left(self) -> int:
         return max(self.tc.total_steps - self.train_steps, 0)
 
+    @property
+    def eval_due(self) -> bool:
+        """An evaluation block (or the rest of one) comes before the next training episode."""
+        return self._eval_left > 0
+
     def next(self) -> Episode | None:
         """The episode to run now, or None when the run is over."""
         if self._eval_left:
@@ -64,5 +69,18 @@ class EpisodePlan:
         self._eval_left = self.tc.eval_episodes if (eval_due and self.tc.eval_every) else 0
 
     def skip_pending_eval(self) -> None:
-        """Forget an expected evaluation block (a learner resuming in the middle of a run)."""
+        """Forget an expected evaluation block (its source went on training without it)."""
         self._eval_left = 0
+
+    # A checkpoint is taken between episodes, so a block in progress is saved as pending in
+    # full: its episodes are run again from the first one.
+    def state_dict(self) -> dict:
+        return {"train_episodes": self.train_episodes, "train_steps": self.train_steps,
+                "eval_blocks": self.eval_blocks, "eval_due": int(self.eval_due)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.train_episodes = int(state["train_episodes"])
+        self.train_steps = int(state["train_steps"])
+        self.eval_blocks = int(state.get("eval_blocks", 0))
+        self._eval_left = (self.tc.eval_episodes
+                           if state.get("eval_due") and self.tc.eval_every else 0)

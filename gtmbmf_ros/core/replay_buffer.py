@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 import torch
@@ -98,11 +99,15 @@ class ReplayBuffer:
         if n <= 0:
             return
         idx = (self.pos - n + np.arange(n)) % self.capacity
-        obs, nxt = self.obs[idx], self.next_obs[idx]
-        self._stats["in_stats"].add(np.concatenate([obs, self.action[idx]], axis=1))
-        self._stats["delta_stats"].add(nxt - obs)
-        self._stats["reward_stats"].add(self.reward[idx])
+        for name, x in self._stat_inputs(idx).items():
+            self._stats[name].add(x)
         self._counted = self.added
+
+    def _stat_inputs(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        """What each normaliser counts for the rows at ring positions ``idx``."""
+        obs, nxt = self.obs[idx], self.next_obs[idx]
+        return {"in_stats": np.concatenate([obs, self.action[idx]], axis=1),
+                "delta_stats": nxt - obs, "reward_stats": self.reward[idx]}
 
     def stats(self, name: str) -> RunningStats:
         self._count()
@@ -132,11 +137,30 @@ class ReplayBuffer:
             % self.capacity
         return {name: getattr(self, name)[order] for name in FIELDS}
 
-    def state_dict(self) -> dict:
-        data = {name: torch.from_numpy(np.ascontiguousarray(v))
-                for name, v in self.ordered().items()}
-        return {"data": data, "added": self.added, "capacity": self.capacity,
-                "stats": {k: self.stats(k).state_dict() for k in self._stats}}
+    def state_dict(self, exclude: Iterable[int] = ()) -> dict:
+        """Rows oldest first, counters and statistics. ``exclude``: row numbers (the value of
+        ``added`` when each was added) to leave out as if they had never been added; rows
+        already overwritten by the ring are left out of the data anyway."""
+        data = self.ordered()
+        stats = {k: self.stats(k).state_dict() for k in self._stats}
+        exclude = {int(i) for i in exclude}
+        first = self.added - self.size                  # row number of the oldest held row
+        held = sorted(i - first for i in exclude if first <= i < self.added)
+        if held:
+            pos = (np.asarray(held) + (self.pos if self.size == self.capacity else 0)) \
+                % self.capacity
+            for k, x in self._stat_inputs(pos).items():
+                x = np.asarray(x, np.float64).reshape(len(held), -1)
+                stats[k] = {"n": stats[k]["n"] - len(held),
+                            "sum": stats[k]["sum"] - torch.from_numpy(x.sum(0)),
+                            "sumsq": stats[k]["sumsq"] - torch.from_numpy((x * x).sum(0))}
+            keep = np.ones(self.size, bool)
+            keep[held] = False
+            data = {name: v[keep] for name, v in data.items()}
+        return {"data": {name: torch.from_numpy(np.ascontiguousarray(v))
+                         for name, v in data.items()},
+                "added": self.added - len(exclude), "capacity": self.capacity,
+                "stats": stats}
 
     def load_state_dict(self, state: dict) -> None:
         n = state["data"]["obs"].shape[0]

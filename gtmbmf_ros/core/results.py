@@ -8,15 +8,19 @@ from typing import Any
 
 
 class CsvLog:
-    """Append-only CSV with a fixed header; on resume, rows past the checkpoint are dropped."""
+    """Append-only CSV with a fixed header.
 
-    def __init__(self, path: Path, fields: list[str], keep_until_episode: int | None = None):
+    ``keep``: None starts an empty file; a number keeps that many complete data rows (a
+    checkpoint records how many rows each log had when it was taken, so a resume drops the
+    rows written after it, and a torn last line of a killed process is never kept)."""
+
+    def __init__(self, path: Path, fields: list[str], keep: int | None = None):
         self.path, self.fields = Path(path), fields
-        rows = []
-        if keep_until_episode is not None and self.path.exists():
+        rows: list[dict] = []
+        if keep is not None and self.path.exists():
             with self.path.open() as f:
-                rows = [r for r in csv.DictReader(f) if _episode(r) is not None
-                        and _episode(r) <= keep_until_episode]
+                rows = [r for r in csv.DictReader(f) if _complete(r)][:keep]
+        self.rows = len(rows)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # rewritten atomically: a process killed here leaves the old file or the new one
         tmp = self.path.with_name(f".{self.path.name}.tmp")
@@ -31,14 +35,27 @@ class CsvLog:
     def write(self, row: dict[str, Any]) -> None:
         with self.path.open("a", newline="") as f:
             csv.DictWriter(f, self.fields, extrasaction="ignore").writerow(row)
+        self.rows += 1
 
 
-def _episode(row: dict) -> int | None:
-    """The row's episode number, or None for a torn last line (a process killed mid-write)."""
+def data_rows(path: Path) -> int:
+    """Complete data rows in a CSV log (0 if there is none)."""
+    if not Path(path).exists():
+        return 0
+    with Path(path).open() as f:
+        return sum(1 for r in csv.DictReader(f) if _complete(r))
+
+
+def _complete(row: dict) -> bool:
+    """False for a torn line (a process killed mid-write): columns missing or extra, or an
+    episode that is not a number."""
+    if None in row or None in row.values():
+        return False
     try:
-        return int(row["episode"])
+        int(row["episode"])
     except (KeyError, TypeError, ValueError):
-        return None
+        return False
+    return True
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:

@@ -1,14 +1,20 @@
-"""In-process GT-Mb-Mf training loop (no ROS): the reference the 3-node graph must match.
+"""In-process GT-Mb-Mf training (no ROS): one env feeding a learning session.
 
     python -m gtmbmf_ros.core.trainer --config config/pendulum.yaml [--set horizon=3 ...]
 
-Writes ``out_dir/episodes.csv``, ``evals.csv``, ``curve.png`` and ``checkpoint.pt``.
+The session (``core/session.py``) does everything but stepping the env: the same object the
+learner node drives, so both write the same ``episodes.csv``, ``evals.csv``, ``curve.png`` and
+``checkpoint.pt`` into ``out_dir``, and either resumes the other's checkpoint. The episode
+order (evaluation block first, reset seeds, the last episode cut at ``total_steps``) is the
+session's EpisodePlan, the one the ROS sim follows. SIGINT or SIGTERM stops at the next step
+with a final checkpoint; ``--set resume=true`` continues the run.
 """
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
-import time
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -16,30 +22,11 @@ from typing import Callable
 import numpy as np
 import yaml
 
-from .agent import Agent
-from .checkpoint import load_checkpoint, save_checkpoint
-from .config import Config, load_config, to_dict
-from .episodes import EVAL_SEED_OFFSET
-from .results import CsvLog, plot_learning_curve
+from .config import Config, load_config
+from .episodes import EVAL_SEED_OFFSET, Episode
 from .seeding import seed_everything
-
-EPISODE_FIELDS = ["episode", "env_steps", "return", "length", "stage", "horizon", "wall_s",
-                  "source"]
-EVAL_FIELDS = ["episode", "env_steps", "eval_return", "eval_std", "stage", "horizon", "source"]
-
-
-def run_logs(out: Path, episodes_done: int | None) -> tuple[CsvLog, CsvLog]:
-    """episodes.csv and evals.csv, cut back to a checkpoint taken after ``episodes_done``
-    episodes (None: no resume). episodes.csv rows are 0-based episode indices (rows 0..E-1
-    belong to the checkpoint); an evals.csv row is the episode count at which it was taken."""
-    keep_ep = None if episodes_done is None else episodes_done - 1
-    return (CsvLog(out / "episodes.csv", EPISODE_FIELDS, keep_ep),
-            CsvLog(out / "evals.csv", EVAL_FIELDS, episodes_done))
-
-
-def env_spaces(env) -> tuple[int, int, np.ndarray, np.ndarray]:
-    return (env.observation_space.shape[0], env.action_space.shape[0],
-            env.action_space.low.astype(np.float32), env.action_space.high.astype(np.float32))
+from .session import (DEFAULT_SOURCE, Due, PrintLog, Session, SessionError, Transition,
+                      env_spaces)
 
 
 def episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int,
@@ -70,10 +57,11 @@ class Progress:
     env_steps: int = 0
     evals: int = 0
     best_eval: float = float("-inf")
+    stopped: bool = False       # stopped early (a signal), not at total_steps
 
 
 class Trainer:
-    """Runs episodes, evaluations, logs and checkpoints around one :class:`Agent`."""
+    """Runs the session's episodes on a local env (training and evaluation copies)."""
 
     def __init__(self, cfg: Config, out_dir: str | Path | None = None,
                  prefill: list[str] | None = None, quiet: bool = False) -> None:
@@ -81,86 +69,83 @@ class Trainer:
 
         self.cfg, tc = cfg, cfg.trainer
         self.out = Path(out_dir or tc.out_dir)
-        self.out.mkdir(parents=True, exist_ok=True)
+        self.quiet = quiet
+        self._bar = None
+        self._line = ""
         seed_everything(tc.seed, tc.threads)
         self.env = make_env(tc.env_id, seed=tc.seed)
         self.eval_env = make_env(tc.env_id, seed=tc.seed + EVAL_SEED_OFFSET)
-        self.agent = Agent(*env_spaces(self.env), cfg, seed=tc.seed)
-        self.progress = Progress()
-        self.quiet = quiet
-        self.ckpt_path = self.out / "checkpoint.pt"
-        keep = None
-        if tc.resume and self.ckpt_path.exists():
-            payload = load_checkpoint(self.ckpt_path)
-            self.agent.load_state_dict(payload["agent"])
-            self.progress = Progress(**payload["progress"])
-            keep = self.progress.episode
-        elif prefill:
-            from ..bags.replay import prefill_buffer
-            prefill_buffer(self.agent.buffer, prefill)
-        self.episodes, self.evals = run_logs(self.out, keep)
-        (self.out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+        self.session = Session(cfg, env_spaces(self.env), out_dir=self.out,
+                               prefill=prefill or (), log=PrintLog(quiet, self._write),
+                               save_config=True)
+        self.agent = self.session.agent
 
-    def run_episode(self) -> tuple[float, int]:
-        """One training episode; every env step is followed by one update() (lockstep)."""
-        agent, p = self.agent, self.progress
-        obs, _ = self.env.reset(seed=self.cfg.trainer.seed + p.episode)
-        done, total, length = False, 0.0, 0
+    def _write(self, line: str) -> None:
+        if self._bar is not None:
+            self._bar.write(line)
+        else:
+            print(line, flush=True)
+
+    def run_episode(self, ep: Episode, stop: Callable[[], bool]) -> bool:
+        """One episode of the plan, every step fed to the session (training steps: one
+        update each, lockstep). False if ``stop`` cut it short."""
+        s, agent = self.session, self.agent
+        env = self.eval_env if ep.eval else self.env
+        left = s.plan().steps_left()
+        obs, _ = env.reset(seed=ep.seed)
+        step, done = 0, False
         while not done:
-            action = agent.act(obs, explore=True)
-            next_obs, r, term, trunc, _ = self.env.step(action)
-            agent.observe(obs, action, float(r), next_obs, bool(term), bool(trunc))
-            agent.update()
-            obs, total, length = next_obs, total + float(r), length + 1
-            p.env_steps += 1
-            done = term or trunc or p.env_steps >= self.cfg.trainer.total_steps
-        return total, length
+            action = agent.act(obs, explore=not ep.eval)
+            next_obs, r, term, trunc, _ = env.step(action)
+            step += 1
+            if not ep.eval and step >= left:
+                trunc = True               # the run's budget ends this episode
+            self.handle(s.ingest(DEFAULT_SOURCE, Transition(
+                obs, action, float(r), next_obs, bool(term), bool(trunc), ep.index, step - 1,
+                ep.eval)))
+            obs, done = next_obs, bool(term or trunc)
+            if stop():
+                return done
+        return True
 
-    def run_eval(self) -> float:
-        tc, p, sch = self.cfg.trainer, self.progress, self.agent.schedule
-        mean, std = evaluate(lambda o: self.agent.act(o, explore=False), self.eval_env,
-                             tc.eval_episodes, tc.seed + EVAL_SEED_OFFSET)
-        self.evals.write({"episode": p.episode, "env_steps": p.env_steps, "eval_return": mean,
-                          "eval_std": std, "stage": sch.stage, "horizon": sch.horizon})
-        p.evals += 1
-        p.best_eval = max(p.best_eval, mean)
-        return mean
+    def handle(self, due: Due) -> None:
+        if due.checkpoint is not None:
+            self.session.save(due.checkpoint)
+        bar = self._bar
+        if bar is None:
+            return
+        if due.progress is not None:
+            bar.update(due.progress.train_steps - bar.n)
+        if due.episode:
+            e = due.episode
+            self._line = (f"ep {e['episode']} return {e['return']:8.1f} stage {e['stage']} "
+                          f"H {e['horizon']}")
+        if due.episode or due.evaluation:
+            ev = due.evaluation
+            bar.set_postfix_str(self._line + (f" eval {ev['eval_return']:8.1f}" if ev else ""))
 
-    def checkpoint(self) -> None:
-        save_checkpoint(self.ckpt_path, {"agent": self.agent.state_dict(),
-                                         "progress": vars(self.progress).copy(),
-                                         "config": to_dict(self.cfg)})
-
-    def train(self) -> Progress:
-        tc, p, sch = self.cfg.trainer, self.progress, self.agent.schedule
+    def train(self, stop: Callable[[], bool] | None = None) -> Progress:
+        """Run to ``total_steps`` (or until ``stop()`` is true: a final checkpoint holds the
+        episodes finished so far)."""
         from tqdm import tqdm
 
-        bar = tqdm(total=tc.total_steps, initial=p.env_steps, disable=self.quiet,
-                   unit="step", dynamic_ncols=True, file=sys.stdout)
-        t0 = time.perf_counter()
-        if tc.eval_every and p.evals == 0:
-            self.run_eval()
-        while p.env_steps < tc.total_steps:
-            before = p.env_steps
-            ret, length = self.run_episode()
-            self.episodes.write({"episode": p.episode, "env_steps": p.env_steps, "return": ret,
-                                 "length": length, "stage": sch.stage, "horizon": sch.horizon,
-                                 "wall_s": round(time.perf_counter() - t0, 3)})
-            self.agent.end_episode()
-            p.episode += 1
-            line = f"ep {p.episode} return {ret:8.1f} stage {sch.stage} H {sch.horizon}"
-            if tc.eval_every and p.episode % tc.eval_every == 0:
-                line += f" eval {self.run_eval():8.1f}"
-            bar.update(p.env_steps - before)
-            bar.set_postfix_str(line)
-            if tc.checkpoint_every and p.episode % tc.checkpoint_every == 0:
-                self.checkpoint()
-        bar.close()
+        s, tc, stop = self.session, self.cfg.trainer, stop or (lambda: False)
+        self._bar = tqdm(total=tc.total_steps, initial=s.plan().train_steps,
+                         disable=self.quiet, unit="step", dynamic_ncols=True, file=sys.stdout)
+        stopped = False
+        try:
+            while (ep := s.plan().next()) is not None:
+                if not self.run_episode(ep, stop) or stop():
+                    stopped = True
+                    break
+        finally:
+            self._bar.close()
+            self._bar = None
         if tc.checkpoint_every:
-            self.checkpoint()
-        plot_learning_curve(self.out / "episodes.csv", self.out / "evals.csv",
-                            self.out / "curve.png", f"{tc.env_id} {self.cfg.schedule.algo}")
-        return p
+            s.save(s.snapshot(), final=True)
+        s.plot(f"{tc.env_id} {self.cfg.schedule.algo}")
+        return Progress(self.agent.schedule.episode, self.agent.env_steps, s.evals.rows,
+                        s.best_eval, stopped)
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -181,22 +166,41 @@ def main(argv: list[str] | None = None) -> int:
                     help="override one field, e.g. --set horizon=3 (repeatable)")
     ap.add_argument("--out", help="run directory (overrides trainer.out_dir)")
     ap.add_argument("--resume", action="store_true", help="continue from out/checkpoint.pt")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace a previous run in the run directory")
     ap.add_argument("--prefill", action="append", default=[], metavar="BAG_DIR",
                     help="pre-fill the replay buffer from recorded bag folders")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     try:
         overrides = parse_overrides(args.set)
-        if args.resume:
-            overrides["resume"] = True
+        for flag in ("resume", "overwrite"):
+            if getattr(args, flag):
+                overrides[flag] = True
         cfg = load_config(args.config, overrides)
     except ValueError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return 2
-    trainer = Trainer(cfg, args.out, args.prefill, args.quiet)
-    p = trainer.train()
+    try:
+        trainer = Trainer(cfg, args.out, args.prefill, args.quiet)
+    except SessionError as exc:
+        print(f"trainer: refusing to start: {exc}", file=sys.stderr)
+        return 2
+    # a signal only asks to stop: the loop ends after the step in progress, never inside an
+    # update or a checkpoint write, and the final checkpoint is written
+    stop, why = threading.Event(), {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda n, _f: (why.setdefault("sig", n), stop.set()))
+    p = trainer.train(stop.is_set)
+    outputs = [n for n in ("episodes.csv", "evals.csv", "curve.png", "checkpoint.pt")
+               if (trainer.out / n).exists()]
+    if p.stopped:
+        sig = signal.Signals(why.get("sig", signal.SIGINT))
+        print(f"stopped by {sig.name} after {p.episode} episodes, {p.env_steps} env steps; "
+              f"outputs in {trainer.out}/ ({', '.join(outputs)}); continue with --resume")
+        return 128 + int(sig)
     print(f"done: {p.episode} episodes, {p.env_steps} env steps, best eval {p.best_eval:.1f}; "
-          f"outputs in {trainer.out}/ (episodes.csv, evals.csv, curve.png, checkpoint.pt)")
+          f"outputs in {trainer.out}/ ({', '.join(outputs)})")
     return 0
 
 
