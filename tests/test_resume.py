@@ -1,0 +1,136 @@
+"""Exact resume of the in-process trainer: a run stopped between episodes and resumed is the
+uninterrupted run, row for row; a run stopped anywhere (SIGINT, SIGTERM, SIGKILL) and resumed
+keeps the books: buffer rows == the steps of the episodes in episodes.csv, no episode twice,
+the run ends at exactly total_steps, wall_s goes on."""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from gtmbmf_ros.core.checkpoint import load_checkpoint
+from gtmbmf_ros.core.config import load_config
+from gtmbmf_ros.core.results import read_csv
+from gtmbmf_ros.core.trainer import Trainer
+
+ROOT = Path(__file__).resolve().parents[1]
+# every stage in 600 steps (three 200-step episodes), small and fast
+TINY = {"actor_hidden": [32, 32], "critic_hidden": [32, 32], "model_hidden": [32],
+        "batch_size": 32, "learning_starts": 64, "random_steps": 100, "num_samples": 8,
+        "plan_batch": 16, "pretrain_episodes": 1, "horizon": 1, "reduce_every": 1,
+        "updates_per_step": 1, "eval_every": 1, "eval_episodes": 1, "checkpoint_every": 1,
+        "seed": 4}
+
+
+def train(out: Path, stop=None, **over):
+    cfg = load_config(ROOT / "config/pendulum.yaml", {**TINY, **over})
+    return Trainer(cfg, out, quiet=True).train(stop)
+
+
+def table(path: Path, drop=("wall_s",)) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in drop} for r in read_csv(path)]
+
+
+def books(out: Path, total: int) -> list[dict]:
+    """The invariants of a finished run; returns episodes.csv."""
+    ck = load_checkpoint(out / "checkpoint.pt")
+    rows = read_csv(out / "episodes.csv")
+    n = ck["agent"]["buffer"]["data"]["obs"].shape[0]
+    assert [int(r["episode"]) for r in rows] == list(range(len(rows))), "an episode twice"
+    assert sum(int(r["length"]) for r in rows) == n == total, (n, total)
+    assert ck["agent"]["counters"]["env_steps"] == total
+    assert ck["session"]["sources"]["."]["train_steps"] == total
+    walls = [float(r["wall_s"]) for r in rows]
+    assert walls == sorted(walls), f"wall_s went back: {walls}"
+    return rows
+
+
+def test_stopped_between_episodes_and_resumed_is_the_uninterrupted_run(tmp_path):
+    train(tmp_path / "straight", total_steps=600)
+    train(tmp_path / "stopped", total_steps=400)
+    train(tmp_path / "stopped", total_steps=600, resume=True)
+    for name in ("episodes.csv", "evals.csv"):
+        a, b = table(tmp_path / "straight" / name), table(tmp_path / "stopped" / name)
+        assert a == b, name
+    books(tmp_path / "stopped", 600)
+    assert {r["stage"] for r in read_csv(tmp_path / "straight" / "episodes.csv")} == \
+        {"1", "2", "3"}
+
+
+def test_stopped_mid_episode_resumes_that_episode_once(tmp_path):
+    out = tmp_path / "run"
+    agent = {}
+
+    def stop():
+        return agent["t"].agent.env_steps >= 290
+
+    cfg = load_config(ROOT / "config/pendulum.yaml", {**TINY, "total_steps": 600})
+    t = agent["t"] = Trainer(cfg, out, quiet=True)
+    p = t.train(stop)
+    assert p.stopped and p.env_steps == 290
+    ck = load_checkpoint(out / "checkpoint.pt")
+    assert ck["agent"]["buffer"]["data"]["obs"].shape[0] == 200     # the whole episode only
+    assert ck["agent"]["counters"]["env_steps"] == 200
+    assert ck["session"]["left_out"] == {".": 90}
+    wall = ck["session"]["wall_s"]
+    p = train(out, total_steps=600, resume=True)
+    assert not p.stopped and p.env_steps == 600
+    rows = books(out, 600)
+    assert len(rows) == 3 and float(rows[1]["wall_s"]) >= wall
+
+
+def _start(out: Path, *extra: str) -> subprocess.Popen:
+    sets = [a for k, v in {**TINY, "total_steps": 1600, "algo": "ddpg"}.items()
+            for a in ("--set", f"{k}={v}")]
+    return subprocess.Popen(
+        [sys.executable, "-m", "gtmbmf_ros.core.trainer", "--quiet", "--out", str(out),
+         "--config", str(ROOT / "config/pendulum.yaml"), *sets, *extra],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        start_new_session=True)
+
+
+def _wait_rows(out: Path, n: int, p: subprocess.Popen, timeout: float = 300) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if (out / "episodes.csv").exists() and len(read_csv(out / "episodes.csv")) >= n:
+            return
+        assert p.poll() is None, p.communicate()[0]
+        time.sleep(0.05)
+    raise TimeoutError(f"{n} episodes")
+
+
+def test_signals_at_random_points_then_resume_keeps_the_books(tmp_path):
+    """SIGINT and SIGTERM: the step in progress ends, a final checkpoint of whole episodes,
+    exit 128+signal, one line; SIGKILL: the last periodic checkpoint. Then resume to the end."""
+    out, rng = tmp_path / "run", random.Random(7)
+    plan = [(signal.SIGINT, 1), (signal.SIGKILL, 2), (signal.SIGTERM, 3)]
+    for i, (sig, rows_before) in enumerate(plan):
+        p = _start(out, *(["--resume"] if i else []))
+        _wait_rows(out, rows_before, p)
+        time.sleep(rng.uniform(0.0, 1.5))           # somewhere in the next episode
+        os.killpg(p.pid, sig)
+        text = p.communicate(timeout=120)[0]
+        assert "Traceback" not in text, text
+        if sig == signal.SIGKILL:
+            assert p.returncode == -signal.SIGKILL
+            continue
+        assert p.returncode == 128 + sig, text
+        assert f"stopped by {sig.name}" in text and "--resume" in text, text
+        ck = load_checkpoint(out / "checkpoint.pt")
+        n = ck["agent"]["buffer"]["data"]["obs"].shape[0]
+        assert n == sum(int(r["length"]) for r in read_csv(out / "episodes.csv"))
+    p = _start(out)                                  # a previous run: refused, untouched
+    text = p.communicate(timeout=120)[0]
+    assert p.returncode == 2 and "refusing to start" in text and "Traceback" not in text
+    assert len(text.strip().splitlines()) == 1, text
+    p = _start(out, "--resume")
+    text = p.communicate(timeout=600)[0]
+    assert p.returncode == 0, text
+    assert "done: 8 episodes, 1600 env steps" in text, text
+    books(out, 1600)
