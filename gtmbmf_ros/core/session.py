@@ -23,11 +23,10 @@ holds one lock), so a live change never lands inside an update.
 from __future__ import annotations
 
 import copy
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, NamedTuple, Protocol, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import yaml
@@ -39,126 +38,17 @@ from .checkpoint import (FORMAT, CheckpointError, CheckpointWriteError, load_che
 from .config import Config, spec_by_name, to_dict
 from .episodes import Episode, EpisodePlan
 from .policy import actor_meta
-from .results import CsvLog, data_rows, plot_learning_curve, read_csv
+from .records import (DEFAULT_SOURCE, ActorWeights, Due, EnvSpaces, Log,  # noqa: F401 (API)
+                      PrintLog, SourceProgress, Transition, env_spaces, source_key)
+from .results import CsvLog, plot_learning_curve
+from .resume import check_compatible, from_v1
+from .run_dir import CHECKPOINT, SessionError, open_run_dir, previous_run  # noqa: F401 (API)
 from .schedule import STAGE_NAMES
 
-DEFAULT_SOURCE = ""          # the trainer's env, or the learner's own namespace
 EPISODE_FIELDS = ["episode", "env_steps", "return", "length", "stage", "horizon", "wall_s",
                   "source"]
 EVAL_FIELDS = ["episode", "env_steps", "eval_return", "eval_std", "stage", "horizon", "source"]
 REPORT_EVERY_S = 10.0
-CHECKPOINT = "checkpoint.pt"
-# the network shapes a checkpoint must share with the run that resumes it
-SHAPE_FIELDS = ("actor_hidden", "critic_hidden", "model_hidden", "termination_head",
-                "twin_critic")
-
-
-class SessionError(RuntimeError):
-    """A session cannot start here (run directory, checkpoint); the text is one line."""
-
-
-def source_key(name: str) -> str:
-    """How a source is named in checkpoints and messages ('.': this node's own namespace)."""
-    return name or "."
-
-
-class EnvSpaces(NamedTuple):
-    obs_dim: int
-    act_dim: int
-    low: np.ndarray
-    high: np.ndarray
-
-
-def env_spaces(env) -> EnvSpaces:
-    return EnvSpaces(env.observation_space.shape[0], env.action_space.shape[0],
-                     env.action_space.low.astype(np.float32),
-                     env.action_space.high.astype(np.float32))
-
-
-@dataclass(frozen=True)
-class Transition:
-    """One env step of a source. ``episode`` is the source's episode index (training episode
-    number; for evaluation episodes the block number), ``step`` the step of ``obs`` in it,
-    ``seq`` the source's message counter (None: no stream to check, the trainer's env)."""
-
-    obs: np.ndarray
-    action: np.ndarray
-    reward: float
-    next_obs: np.ndarray
-    terminated: bool
-    truncated: bool
-    episode: int
-    step: int
-    eval: bool = False
-    seq: int | None = None
-
-    @property
-    def done(self) -> bool:
-        return self.terminated or self.truncated
-
-    @classmethod
-    def from_wire(cls, v: Mapping[str, Any]) -> Transition:
-        """From a decoded ``transition`` message (wire/schema)."""
-        return cls(v["obs"], v["action"], float(v["reward"]), v["next_obs"],
-                   bool(v["terminated"]), bool(v["truncated"]), int(v["episode"]),
-                   int(v["step"]), bool(v["eval"]), int(v["seq"]))
-
-
-@dataclass(frozen=True)
-class SourceProgress:
-    """learner_progress for one source: its training budget as the session counts it, the
-    open training episode counted as if it had just ended (what a restarted sim does)."""
-
-    ingested: int
-    episode: int            # the schedule's episode count (all sources)
-    train_episodes: int
-    train_steps: int
-    eval_due: bool
-
-
-@dataclass(frozen=True)
-class ActorWeights:
-    version: int
-    meta: dict
-    state: dict             # name -> float32 numpy array (a copy)
-
-
-@dataclass
-class Due:
-    """What the caller should do after a session call."""
-
-    source: str | None = None
-    weights: bool = False                 # publish Session.actor_weights()
-    progress: SourceProgress | None = None   # publish this source's learner_progress
-    checkpoint: dict | None = None        # write with Session.save (outside any lock)
-    schedule_changed: bool = False        # stage or H changed (mirror them)
-    episode: dict | None = None           # the episodes.csv row just written
-    evaluation: dict | None = None        # the evals.csv row just written
-    report: str | None = None             # the periodic progress line
-    finished: bool = False                # every source has done its budget and last eval
-
-
-class Log(Protocol):
-    def info(self, msg: str) -> Any: ...
-    def warning(self, msg: str) -> Any: ...
-    def error(self, msg: str) -> Any: ...
-
-
-class PrintLog:
-    """Info to stdout (unless quiet), warnings and errors to stderr."""
-
-    def __init__(self, quiet: bool = False, write: Callable[[str], Any] | None = None):
-        self.quiet, self.write = quiet, write or print
-
-    def info(self, msg: str) -> None:
-        if not self.quiet:
-            self.write(msg)
-
-    def warning(self, msg: str) -> None:
-        print(f"warning: {msg}", file=sys.stderr, flush=True)
-
-    def error(self, msg: str) -> None:
-        print(f"error: {msg}", file=sys.stderr, flush=True)
 
 
 @dataclass
@@ -166,42 +56,6 @@ class Source:
     name: str
     plan: EpisodePlan
     state: SourceState = field(default_factory=SourceState)
-
-
-# -- the run directory -------------------------------------------------------------------
-def previous_run(out: Path) -> list[str]:
-    """The files that make ``out`` hold a previous run: a checkpoint, or logged rows."""
-    found = [CHECKPOINT] if (out / CHECKPOINT).exists() else []
-    return found + [n for n in ("episodes.csv", "evals.csv") if data_rows(out / n)]
-
-
-def open_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
-    """Apply the run-directory rule; returns the checkpoint to resume from, or None.
-
-    A directory holding a previous run is only entered to continue it (``resume``) or to
-    replace it (``overwrite``); ``resume`` needs a checkpoint. Raises :class:`SessionError`.
-    """
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise SessionError(f"out_dir {out} is a file, not a directory")
-    ckpt = out / CHECKPOINT
-    if resume and overwrite:
-        raise SessionError("resume and overwrite are both set: resume continues the run in "
-                           f"{out}, overwrite replaces it; set one")
-    if resume:
-        if not ckpt.exists():
-            raise SessionError(f"resume: true but there is no {ckpt} to continue; set "
-                               "resume: false to start a new run")
-        return ckpt
-    found = previous_run(out) if out.exists() else []
-    if found and not overwrite:
-        raise SessionError(f"{out} holds a previous run ({', '.join(found)}); set resume: true "
-                           "to continue it or overwrite: true to replace it, or choose another "
-                           "out_dir")
-    if found:
-        for name in (CHECKPOINT, "curve.png"):
-            (out / name).unlink(missing_ok=True)
-    return None
 
 
 def _fmt_duration(s: float | None) -> str:
@@ -581,9 +435,9 @@ class Session:
         except CheckpointError as exc:
             raise SessionError(str(exc)) from None
         try:
-            self._check_compatible(payload, path)
+            check_compatible(payload, path, self.cfg, self.spaces)
             state = (payload["session"] if payload["format"] == FORMAT
-                     else self._from_v1(payload))
+                     else from_v1(payload, self.out, self.agent.buffer, self.log))
             saved = state["sources"]
             names = [source_key(n) for n in self.sources]
             if sorted(saved) != sorted(names):
@@ -616,53 +470,3 @@ class Session:
                       f"{sch.horizon}, wall {wall_s:.0f} s")
         return wall_s, keep
 
-    def _check_compatible(self, payload: dict, path: Path) -> None:
-        """Env id, algorithm and network shapes must be this run's."""
-        saved = payload["config"]
-        mine = to_dict(self.cfg)
-        checks = [("trainer", "env_id"), ("schedule", "algo")] + \
-            [("model", n) if n in mine["model"] else ("learn", n) for n in SHAPE_FIELDS]
-        for section, name in checks:
-            theirs = saved.get(section, {}).get(name)
-            if theirs != mine[section][name]:
-                raise SessionError(f"{path}: written for {name} {theirs!r}, this run has "
-                                   f"{mine[section][name]!r}")
-        data = payload["agent"]["buffer"]["data"]
-        dims = payload.get("env") or {"obs_dim": int(data["obs"].shape[1]),
-                                      "act_dim": int(data["action"].shape[1])}
-        for name in ("obs_dim", "act_dim"):
-            if int(dims[name]) != getattr(self.spaces, name):
-                raise SessionError(f"{path}: written for {name} {int(dims[name])}, this env "
-                                   f"has {getattr(self.spaces, name)}")
-
-    def _from_v1(self, payload: dict) -> dict:
-        """The session state of a v1 checkpoint (the trainer's or the learner node's)."""
-        episodes = int(payload["agent"]["schedule"]["episode"])
-        if "progress" in payload:               # the in-process trainer's
-            p = payload["progress"]
-            return {"episodes": int(p["episode"]), "evals": int(p["evals"]),
-                    "best_eval": float(p["best_eval"]),
-                    "sources": {".": {"train_episodes": int(p["episode"]),
-                                      "train_steps": int(p["env_steps"]),
-                                      "ingested": int(p["env_steps"])}}}
-        lp = payload["learner"]                 # the learner node's
-        sources = {k: dict(v) for k, v in lp["sources"].items()}
-        counted = sum(int(v["train_steps"]) for v in sources.values())
-        extra = int(payload["agent"]["counters"]["env_steps"]) - counted
-        if extra > 0 and len(sources) == 1:     # v1 could save an unfinished episode's rows
-            self._drop_last_rows(payload, extra)
-            for v in sources.values():
-                v["ingested"] = v["train_steps"]
-        evals = sum(1 for r in read_csv(self.out / "evals.csv")
-                    if r.get("episode", "").isdigit() and int(r["episode"]) <= episodes) \
-            if (self.out / "evals.csv").exists() else 0
-        return {"episodes": episodes, "evals": evals,
-                "weights_version": int(lp.get("weights_version", 0)), "sources": sources}
-
-    def _drop_last_rows(self, payload: dict, n: int) -> None:
-        buf = self.agent.buffer
-        buf.load_state_dict(payload["agent"]["buffer"])
-        payload["agent"]["buffer"] = buf.state_dict(exclude=range(buf.added - n, buf.added))
-        payload["agent"]["counters"]["env_steps"] -= n
-        self.log.warning(f"the v1 checkpoint held {n} steps of an unfinished episode: left out "
-                         "(the episode runs again)")
