@@ -101,7 +101,8 @@ class Schedule:
     # -- setting from outside ------------------------------------------------------------
     def _resolve(self, stage: int | None, horizon: int | None) -> tuple[int, int]:
         """The (stage, horizon) a change means; horizon 0 alone in stage 2 ends imitation."""
-        if stage is None and horizon == 0 and self.stage == IMITATION and self.cfg.algo != "mpc":
+        if stage is None and horizon == 0 and self.stage == IMITATION \
+                and self.algorithm.fixed_stage is None:
             stage = FINETUNE
         return (self.stage if stage is None else stage,
                 self.horizon if horizon is None else horizon)
@@ -113,8 +114,9 @@ class Schedule:
             return f"stage must be 1, 2 or 3, not {stage}"
         if not 0 <= horizon <= self.max_horizon:
             return f"horizon must be in [0, {self.max_horizon}], not {horizon}"
-        if self.cfg.algo == "mpc" and stage != IMITATION:
-            return "algo=mpc plans for ever: its stage is fixed at 2"
+        fixed = self.algorithm.fixed_stage
+        if fixed is not None and stage != fixed:
+            return f"algo={self.cfg.algo} plans for ever: its stage is fixed at {fixed}"
         if stage == FINETUNE and horizon != 0:
             return "stage 3 (fine-tuning) runs at horizon 0; set stage 2 to plan"
         if stage == IMITATION and horizon == 0:
