@@ -65,14 +65,21 @@ class Probe:
         with self.lock:
             return list(self.got.get(key, []))
 
-    def wait_for(self, pred: Callable[[], Any], timeout: float, what: str) -> Any:
+    def wait_for(self, pred: Callable[[], Any], timeout: float, what: str,
+                 seen: Callable[[], Any] | None = None) -> Any:
+        """Poll ``pred`` until truthy (returned); after ``timeout`` s a TimeoutError says
+        what was awaited and, with ``seen``, what was seen instead."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             value = pred()
             if value:
                 return value
             time.sleep(0.05)
-        raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+        value = pred()
+        if value:
+            return value
+        raise TimeoutError(f"timed out after {timeout} s waiting for {what}"
+                           + (f"; seen: {seen()}" if seen is not None else ""))
 
     def set_params(self, node: str, values: dict[str, Any], timeout: float = 10.0):
         """What `ros2 param set` does: call <node>/set_parameters; returns the results."""

@@ -2,13 +2,18 @@
 from __future__ import annotations
 
 import array
+import dataclasses
+import math
 import os
 import signal
 import subprocess
 import threading
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
+import yaml
 
 from gtmbmf_ros.wire import load_schema
 
@@ -117,9 +122,11 @@ def rss_kb(pid: int) -> int | None:
 
 
 def latest(probe, key: str, pred, timeout: float, what: str):
-    """The newest recorded message under ``key`` satisfying ``pred`` (waits for one)."""
+    """The newest recorded message under ``key`` satisfying ``pred`` (waits for one; on a
+    timeout the error shows the newest message under ``key``)."""
     return probe.wait_for(lambda: next((m for m in reversed(probe.messages(key)) if pred(m)),
-                                       None), timeout, what)
+                                       None), timeout, what,
+                          seen=lambda: (probe.messages(key) or ["nothing"])[-1])
 
 
 def clear(probe, *keys: str) -> None:
@@ -128,18 +135,74 @@ def clear(probe, *keys: str) -> None:
             probe.got.pop(k, None)
 
 
-def until(pred, timeout: float, what: str, interval: float = 0.01):
+def until(pred, timeout: float, what: str, interval: float = 0.01, seen=None):
+    """Poll ``pred`` until it returns something truthy (returned). After ``timeout`` s a
+    TimeoutError says what was awaited and, with ``seen`` (a callable), what was seen."""
     end = time.monotonic() + timeout
     while True:
         v = pred()
         if v:
             return v
         if time.monotonic() > end:
-            raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
+            raise TimeoutError(f"timed out after {timeout} s waiting for {what}"
+                               + (f"; seen: {seen()}" if seen is not None else ""))
         time.sleep(interval)
 
 
 # ----------------------------------------------------------------------------- fuzzing
+# What is invalid is decided HERE, from msg_schemas/<name>.yaml (read with yaml, not through
+# gtmbmf_ros.wire) and the layout convention of msg_schemas/README.md. Each variant names the
+# rule it breaks and the WireError causes the README's cause table gives for that rule. The
+# codec under test is asked only afterwards: a variant it accepts, or refuses for a cause the
+# contract does not give, fails whoever asked for the set (invalid_messages raises).
+CONTRACT_DIR = Path(__file__).resolve().parents[1] / "msg_schemas"
+LAYOUT, SIZE = frozenset({"layout"}), frozenset({"size"})
+
+
+@dataclass(frozen=True)
+class Invalid:
+    kind: str                   # what was changed, e.g. "stride", "obs=nan"
+    why: str                    # the contract rule it breaks
+    causes: frozenset           # WireError causes the README gives for breaking that rule
+    msg: object                 # the Float64MultiArray
+    cause: str = ""             # the cause the codec refused it with (set by invalid_messages)
+
+
+def contract(name: str) -> dict:
+    return yaml.safe_load((CONTRACT_DIR / f"{name}.yaml").read_text())
+
+
+def contract_segments(raw: dict, dims: dict | None) -> list[tuple[str, int, dict]]:
+    """(label, size, validation) per segment, sizes resolved from ``dims``."""
+    out = []
+    for seg in raw["segments"]:
+        size = seg["size"]
+        n = int((dims or {})[size]) if isinstance(size, str) else int(size)
+        out.append((str(seg["label"]), n, dict(seg.get("validation") or {})))
+    return out
+
+
+def contract_message(raw: dict, values: dict, dims: dict | None):
+    """The valid message, built by hand from the contract: one layout dim per segment in
+    schema order, size = segment length, stride = length from that dim on, data_offset 0."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    segs = contract_segments(raw, dims)
+    data: list[float] = []
+    for label, n, _ in segs:
+        v = np.asarray(values[label], np.float64).reshape(-1)
+        assert v.size == n, f"test values: {label} has {v.size} values, the contract {n}"
+        data += v.tolist()
+    m = Float64MultiArray()
+    rem = len(data)
+    for label, n, _ in segs:
+        m.layout.dim.append(MultiArrayDimension(label=label, size=n, stride=rem))
+        rem -= n
+    m.layout.data_offset = 0
+    m.data = array.array("d", data)
+    return m
+
+
 def _copy(msg):
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -151,80 +214,145 @@ def _copy(msg):
     return m
 
 
-def _mutations(good, schema, dims, rng):
-    """(kind, message) variants of one valid Float64MultiArray message."""
+def _resize(m, i: int, extra: int) -> None:
+    """Segment i claims ``extra`` more values, with strides and data to match: the layout
+    stays self-consistent, only the size the schema fixes for segment i is broken."""
+    sizes = [d.size for d in m.layout.dim]
+    sizes[i] += extra
+    rem = sum(sizes)
+    for d, s in zip(m.layout.dim, sizes):
+        d.size, d.stride, rem = s, rem, rem - s
+    start = sum(sizes[:i])
+    data = list(m.data)
+    m.data = array.array("d", data[:start] + [0.0] * extra + data[start:])
+
+
+def contract_mutations(raw: dict, good, dims: dict | None, rng,
+                       allow_plain: bool = False) -> list[Invalid]:
+    """Invalid variants of the valid message ``good`` (see contract_message)."""
     from std_msgs.msg import MultiArrayDimension
 
-    n = len(good.data)
-    segs = schema.offsets(dims)
-    out = []
+    segs = contract_segments(raw, dims)
+    starts = np.cumsum([0] + [n for _, n, _ in segs])
+    total = int(starts[-1])
+    plain = raw.get("plain_fallback") if allow_plain else None
+    if plain:   # no dims = a plain command (only the fallback segment's values): a wrong count
+        assert total != dict((lab, n) for lab, n, _ in segs)[plain]
+    no_dims = SIZE if plain else LAYOUT
+    out: list[Invalid] = []
 
-    def variant(kind, edit):
+    def variant(kind, why, causes, edit):
         m = _copy(good)
         edit(m)
-        out.append((kind, m))
+        out.append(Invalid(kind, why, frozenset(causes), m))
 
-    i = int(rng.integers(len(good.layout.dim)))
-    variant("label", lambda m: setattr(m.layout.dim[i], "label", "x" + m.layout.dim[i].label))
-    variant("long_label", lambda m: setattr(m.layout.dim[i], "label", "y" * 10_000))
-    variant("dim_size", lambda m: setattr(m.layout.dim[i], "size",
-                                          m.layout.dim[i].size + int(rng.integers(1, 5))))
-    variant("stride", lambda m: setattr(m.layout.dim[i], "stride", m.layout.dim[i].stride + 1))
-    variant("offset", lambda m: setattr(m.layout, "data_offset", int(rng.integers(1, 9))))
-    variant("dim_missing", lambda m: m.layout.dim.pop(i))
-    variant("dim_extra", lambda m: m.layout.dim.append(
-        MultiArrayDimension(label="extra", size=0, stride=0)))
-    variant("data_short", lambda m: setattr(m, "data", array.array("d", m.data[:-1])))
-    variant("data_long", lambda m: setattr(m, "data", array.array("d", list(m.data) + [0.0])))
-    variant("empty", lambda m: (setattr(m, "data", array.array("d")),
-                                setattr(m.layout, "dim", [])))
-    variant("no_layout", lambda m: setattr(m.layout, "dim", []))
-    variant("huge_data", lambda m: setattr(m, "data", array.array("d", bytes(8 * 1_000_000))))
+    i = int(rng.integers(len(segs)))
+    lab, n_i = segs[i][0], segs[i][1]
+    j = next(k for k in range(i + 1, i + len(segs)) if segs[k % len(segs)][0] != lab) \
+        % len(segs)
+    dim = lambda m: m.layout.dim[i]    # noqa: E731
+    variant("label", f"dim[{i}].label must be {lab!r}", LAYOUT,
+            lambda m: setattr(dim(m), "label", "x" + lab))
+    variant("long_label", f"dim[{i}].label must be {lab!r}", LAYOUT,
+            lambda m: setattr(dim(m), "label", "y" * 10_000))
 
-    def huge_claim(m):   # a layout that claims a huge first segment, data to match
-        big = 250_000
-        sizes = [d.size for d in m.layout.dim]
-        sizes[-1] += big
-        rem = sum(sizes)
-        for d, s in zip(m.layout.dim, sizes):
-            d.size, d.stride, rem = s, rem, rem - s
-        m.data = array.array("d", list(m.data) + [0.0] * big)
-    variant("huge_layout", huge_claim)
-    for seg in schema.segments:
-        sl = segs[seg.label]
-        k = sl.start + int(rng.integers(max(sl.stop - sl.start, 1)))
-        if seg.finite or seg.integer or seg.one_of is not None:
-            for bad in (float("nan"), float("inf"), float("-inf")):
-                def put(m, k=k, bad=bad):
-                    m.data[k] = bad
-                variant(f"{seg.label}={bad}", put)
-        if seg.integer:
-            variant(f"{seg.label}=frac", lambda m, k=k: m.data.__setitem__(k, 1.5))
-        if seg.min is not None:
-            variant(f"{seg.label}<min", lambda m, k=k, v=seg.min: m.data.__setitem__(k, v - 1))
-        if seg.max is not None:
-            variant(f"{seg.label}>max", lambda m, k=k, v=seg.max: m.data.__setitem__(k, v * 4))
-        if seg.one_of is not None:
-            for v in (0.5, 2.0, -1.0):
-                variant(f"{seg.label}={v}", lambda m, k=k, v=v: m.data.__setitem__(k, v))
-    assert n == len(good.data)
+    def swap(m):
+        a, b = m.layout.dim[i], m.layout.dim[j]
+        a.label, b.label = b.label, a.label
+    variant("label_order", "dims in schema order", LAYOUT, swap)
+    variant("dim_size", f"segment {lab!r} has size {n_i}", SIZE,
+            lambda m: _resize(m, i, int(rng.integers(1, 5))))
+    variant("huge_layout", f"segment {lab!r} has size {n_i}", SIZE,
+            lambda m: _resize(m, i, 250_000))
+    # the size alone: breaks both the segment size and the stride rule
+    variant("dim_size_only", f"segment {lab!r} has size {n_i}; strides", SIZE | LAYOUT,
+            lambda m: setattr(dim(m), "size", n_i + int(rng.integers(1, 5))))
+    variant("stride", f"dim[{i}].stride is the length from dim {i} on", LAYOUT,
+            lambda m: setattr(dim(m), "stride", dim(m).stride + 1))
+    variant("offset", "layout.data_offset is 0", LAYOUT,
+            lambda m: setattr(m.layout, "data_offset", int(rng.integers(1, 9))))
+    variant("dim_missing", f"one dim per segment ({len(segs)})", LAYOUT,
+            lambda m: m.layout.dim.pop(i))
+    variant("dim_extra", f"one dim per segment ({len(segs)})", LAYOUT,
+            lambda m: m.layout.dim.append(MultiArrayDimension(label="extra", size=0, stride=0)))
+    variant("data_short", f"len(data) is the sum of the segment sizes ({total})", SIZE,
+            lambda m: setattr(m, "data", array.array("d", m.data[:-1])))
+    variant("data_long", f"len(data) is the sum of the segment sizes ({total})", SIZE,
+            lambda m: setattr(m, "data", array.array("d", list(m.data) + [0.0])))
+    variant("huge_data", f"len(data) is the sum of the segment sizes ({total})", SIZE,
+            lambda m: setattr(m, "data", array.array("d", bytes(8 * 1_000_000))))
+    variant("empty", f"one dim per segment ({len(segs)})" + (f"; a plain command has "
+            f"len({plain}) values" if plain else ""), no_dims,
+            lambda m: (setattr(m, "data", array.array("d")), setattr(m.layout, "dim", [])))
+    variant("no_layout", f"one dim per segment ({len(segs)})" + (f"; a plain command has "
+            f"len({plain}) values" if plain else ""), no_dims,
+            lambda m: setattr(m.layout, "dim", []))
+
+    for (label, n, v), st in zip(segs, starts):
+        if not v or n == 0:
+            continue
+        k = int(st) + int(rng.integers(n))
+        integer, one_of = bool(v.get("integer")), v.get("one_of")
+        lo, hi = v.get("min"), v.get("max")
+
+        def put(kind, why, causes, x, k=k):
+            variant(kind, why, causes, lambda m: m.data.__setitem__(k, x))
+
+        def causes_for(x, base):
+            """``base``, plus `integer` where x is also not integral in an integer segment."""
+            return base | ({"integer"} if integer and not float(x).is_integer() else set())
+        if v.get("finite") or integer:
+            for bad in (math.nan, math.inf, -math.inf):
+                put(f"{label}={bad}", f"{label}: finite", {"nonfinite"}, bad)
+        elif one_of is not None:    # NaN/Inf is not one of the values (the codec: nonfinite)
+            for bad in (math.nan, math.inf, -math.inf):
+                put(f"{label}={bad}", f"{label}: one of {one_of}", {"range", "nonfinite"}, bad)
+        if integer:
+            x = (lo if lo is not None else 0.0) + 0.5
+            if hi is None or x <= hi:
+                put(f"{label}=frac", f"{label}: integer", {"integer"}, x)
+        if lo is not None:
+            x = float(lo) - 1.0
+            put(f"{label}<min", f"{label} >= {lo}", causes_for(x, {"range"}), x)
+        if hi is not None:
+            x = float(hi) + max(1.0, abs(float(hi)))
+            put(f"{label}>max", f"{label} <= {hi}", causes_for(x, {"range"}), x)
+        if one_of is not None:
+            for x in (0.5, -1.0, max(one_of) + 1.0):
+                if x not in one_of:
+                    put(f"{label}={x}", f"{label}: one of {one_of}", causes_for(x, {"range"}), x)
     return out
 
 
 def invalid_messages(schema_name: str, values: dict, dims=DIMS, seed: int = 0,
-                     rounds: int = 3, allow_plain: bool = False):
-    """Seeded invalid variants of a valid message, each checked to be refused by the codec
-    (the contract). Returns [(kind, message)]; kinds the codec accepts are left out."""
+                     rounds: int = 3, allow_plain: bool = False, codec=None) -> list[Invalid]:
+    """Seeded invalid variants of the valid message ``values`` (contract_mutations), each
+    put to ``codec`` (default: the wire codec, ``load_schema(schema_name)``). The valid one
+    must decode to ``values``; every variant must be refused with a cause its rule gives
+    (recorded in ``.cause``). AssertionError listing every disagreement otherwise."""
     from gtmbmf_ros.wire import WireError
 
-    s = load_schema(schema_name)
+    raw = contract(schema_name)
+    codec = codec or load_schema(schema_name)
+    good = contract_message(raw, values, dims)
+    decoded = codec.decode(good, dims, allow_plain=allow_plain)
+    for label, _, _ in contract_segments(raw, dims):
+        assert np.array_equal(np.asarray(decoded[label], np.float64).reshape(-1),
+                              np.asarray(values[label], np.float64).reshape(-1)), label
     rng = np.random.default_rng(seed)
-    good = s.encode(values, dims)
-    out = []
+    out, wrong = [], []
     for _ in range(rounds):
-        for kind, m in _mutations(good, s, dims, rng):
+        for inv in contract_mutations(raw, good, dims, rng, allow_plain):
             try:
-                s.decode(m, dims, allow_plain=allow_plain)
-            except WireError:
-                out.append((kind, m))
+                codec.decode(inv.msg, dims, allow_plain=allow_plain)
+            except WireError as exc:
+                if exc.cause in inv.causes:
+                    out.append(dataclasses.replace(inv, cause=exc.cause))
+                else:
+                    wrong.append(f"{inv.kind}: refused as {exc.cause!r}, the contract gives "
+                                 f"{sorted(inv.causes)} ({inv.why})")
+                continue
+            wrong.append(f"{inv.kind}: ACCEPTED, but the contract says {inv.why}")
+    assert not wrong, (f"the codec disagrees with msg_schemas/{schema_name}.yaml:\n  "
+                       + "\n  ".join(wrong))
     return out

@@ -15,6 +15,7 @@ import copy
 import math
 import os
 import signal
+from collections import Counter
 
 import numpy as np
 import pytest
@@ -43,9 +44,19 @@ def probe(ros_env):
 
 
 def dropped(status: dict, topic: str, skip: tuple = ()) -> int:
+    return sum(by_cause(status, topic, skip).values())
+
+
+def by_cause(status: dict, topic: str, skip: tuple = ()) -> dict[str, int]:
+    """The node's drop counters for ``topic``: {cause: count}."""
     prefix = f"dropped/{topic}/"
-    return sum(int(v) for k, v in status.items()
-               if k.startswith(prefix) and k[len(prefix):] not in skip)
+    return {k[len(prefix):]: int(v) for k, v in status.items()
+            if k.startswith(prefix) and k[len(prefix):] not in skip}
+
+
+def causes(bad) -> Counter:
+    """What the node must count for these invalid messages (each one's codec cause)."""
+    return Counter(b.cause for b in bad)
 
 
 def send_counted(probe, link, msgs, status_key: str, topic: str, already: int = 0) -> int:
@@ -89,15 +100,15 @@ def test_sim_refuses_bad_commands_and_progress(ros_env, probe, tmp_path):
     probe.wait_for(lambda: probe.messages("observation"), 30, "the first observation")
 
     bad_cmd = invalid_messages("command", {"seq": 0, "action": [0.5]}, seed=1, rounds=2)
-    bad_cmd.append(("plain_in_lockstep", f64([0.5], [])))
-    plain = bad_cmd[-1][1]
-    plain.layout.dim = []
+    # a plain ros2_control command (no layout, act_dim values): the lockstep sim refuses it
+    expect_cmd = causes(bad_cmd) + Counter(layout=1)
+    bad_cmd = [b.msg for b in bad_cmd] + [f64([0.5], [])]
     bad_prog = invalid_messages("learner_progress", {"ingested": 0, "episode": 0,
                                                      "train_episodes": 0, "train_steps": 0,
                                                      "eval_due": 0}, dims=None, seed=2,
                                 rounds=1)
-    send_counted(probe, cmd, [m for _, m in bad_cmd], "sim_status", "command")
-    send_counted(probe, prog, [m for _, m in bad_prog], "sim_status", "learner_progress")
+    send_counted(probe, cmd, bad_cmd, "sim_status", "command")
+    send_counted(probe, prog, [b.msg for b in bad_prog], "sim_status", "learner_progress")
     assert probe.messages("transition") == [], "an invalid command stepped the sim"
 
     # node level: a command of absurd magnitude is clipped, a NaN one never reaches physics
@@ -115,8 +126,8 @@ def test_sim_refuses_bad_commands_and_progress(ros_env, probe, tmp_path):
     assert t1["seq"] == 1 and t1["action"].tolist() == [-2.0]
     assert np.isfinite(t1["next_obs"]).all()
     s = latest(probe, "sim_status", lambda s: s["sim_steps"] == "2", 20, "two steps")
-    assert dropped(s, "command") == len(bad_cmd) + 1
-    assert dropped(s, "learner_progress") == len(bad_prog)
+    assert by_cause(s, "command") == expect_cmd + Counter(nonfinite=1)
+    assert by_cause(s, "learner_progress") == causes(bad_prog)
     assert s["physics_errors"] == "0" and sim.poll() is None, ros_env.output(sim)
     REPORT["sim/command"] = (len(bad_cmd) + 1, dropped(s, "command"))
     REPORT["sim/learner_progress"] = (len(bad_prog), dropped(s, "learner_progress"))
@@ -155,13 +166,30 @@ def bad_weights() -> list[tuple[str, object]]:
     variant("truncated", lambda m: setattr(m, "data", array.array("d", m.data[:-5])))
     variant("empty", lambda m: (setattr(m, "data", array.array("d")),
                                 setattr(m.layout, "dim", [])))
+    # the rules of msg_schemas/actor_weights.yaml, one broken per variant
+    last = len(good.layout.dim) - 1
+    tensor = good.layout.dim[last].label.split(":")[0]
+    variant("version_negative", lambda m: m.data.__setitem__(0, -1.0))     # version >= 0
+    variant("version_frac", lambda m: m.data.__setitem__(0, 1.5))          # integer
+    variant("bad_name", lambda m: setattr(m.layout.dim[last], "label",     # [A-Za-z0-9_.]+
+                                          "a/b:" + m.layout.dim[last].label.split(":")[1]))
+    variant("long_label", lambda m: setattr(m.layout.dim[last], "label",   # max_label_len
+                                            "a" * 300 + ":" + str(m.layout.dim[last].size)))
+    variant("huge_shape", lambda m: setattr(m.layout.dim[last], "label",   # shape holds size
+                                            f"{tensor}:99999999999999999999"))
+    variant("meta_frac", lambda m: m.data.__setitem__(1, 3.5))             # obs_dim:int
+    variant("duplicate", lambda m: setattr(m.layout.dim[last], "label",
+                                           m.layout.dim[last - 1].label))
+    out.append(("ndim", f64([1.0, 0.0], [("version", 1), ("t:" + "x".join("1" * 9), 1)])))
+    out.append(("no_meta", f64([1.0, 0.0, 0.0], [("version", 1), ("t:2", 2)])))  # actor needs
     out.append(("other_actor", _weights(hidden=(8,), meta_hidden=(32, 32))[1]))  # meta lies
     out.append(("other_env", _weights(act_dim=2)[1]))            # 2 actions, env has 1
     out.append(("segments", f64([1.0] + [0.0] * 2000,
                                 [("version", 1)] + [(f"t{i}:2", 2) for i in range(1000)])))
     out.append(("too_large", f64([1.0] + [0.0] * 8_000_001,
                                  [("version", 1), ("t:8000001", 8_000_001)])))
-    # each must be refused by the codec or by the policy's actor (RemotePolicy.load)
+    # each must be refused by the codec or by the policy's actor (RemotePolicy.load), the
+    # way the policy node does it; anything else raised would kill the node: a failure here
     for kind, m in out:
         try:
             w = load_schema("actor_weights").decode(m)
@@ -169,7 +197,7 @@ def bad_weights() -> list[tuple[str, object]]:
                                                                 w["state"])
         except (WireError, ValueError, RuntimeError, KeyError):
             continue
-        raise AssertionError(f"{kind}: not an invalid weights message")
+        raise AssertionError(f"{kind}: an invalid weights message accepted")
     return out
 
 
@@ -184,7 +212,7 @@ def test_policy_refuses_bad_observations_and_weights(ros_env, probe, tmp_path):
     wts.wait_new(0)
     good_obs = {"seq": 0, "episode": 0, "step": 0, "obs": [1.0, 0.0, 0.0], "eval": 1}
     bad_obs = invalid_messages("observation", good_obs, seed=3, rounds=2)
-    send_counted(probe, obs, [m for _, m in bad_obs], "policy_status", "observation")
+    send_counted(probe, obs, [b.msg for b in bad_obs], "policy_status", "observation")
 
     bad_w = bad_weights()
     for k, (kind, m) in enumerate(bad_w, 1):   # depth 1: one at a time, each one counted
@@ -216,7 +244,7 @@ def test_policy_refuses_bad_observations_and_weights(ros_env, probe, tmp_path):
     absurd_refused = int(s.get("dropped/observation/nonfinite_action", 0))
     answered = {c["seq"] for c in probe.messages("command")}
     assert len(answered & {1, 2, 3}) + absurd_refused == 3
-    assert dropped(s, "observation", skip=("nonfinite_action",)) == len(bad_obs)
+    assert by_cause(s, "observation", skip=("nonfinite_action",)) == causes(bad_obs)
     assert dropped(s, "actor_weights") == len(bad_w)
     assert policy.poll() is None, ros_env.output(policy)
     REPORT["policy/observation"] = (len(bad_obs), dropped(s, "observation", ("nonfinite_action",)))
@@ -319,26 +347,28 @@ def test_learner_refuses_bad_transitions_and_parameters(ros_env, probe, tmp_path
     valid = []
     template = rows.episode_rows(1)[0]
     rows.seq, rows.episode = 0, 0
-    bad = invalid_messages("transition", template, seed=4, rounds=2) + absurd_transitions(rows)
+    bad = invalid_messages("transition", template, seed=4, rounds=2)
+    expect = causes(bad) + Counter(range=5)              # + the 5 absurd ones: max_abs_value
+    bad = [b.msg for b in bad] + [m for _, m in absurd_transitions(rows)]
     rng = np.random.default_rng(5)
     order = list(rng.permutation(len(bad)))
     sent_bad = 0
     for _ in range(4):                    # 4 valid 40-step episodes, invalid ones in between
         for r in rows.episode_rows(40):
             while order and rng.random() < 0.45:
-                link.pub.publish(bad[order.pop()][1])
+                link.pub.publish(bad[order.pop()])
                 sent_bad += 1
             link.send(r)
             valid.append(r)
         probe.wait_for(lambda: probe.messages("learner_progress") and probe.messages(
             "learner_progress")[-1]["ingested"] == len(valid), 60, "valid rows ingested")
     for i in order:
-        link.pub.publish(bad[i][1])
+        link.pub.publish(bad[i])
         sent_bad += 1
     assert sent_bad == len(bad)
     s = latest(probe, "learner_status", lambda s: dropped(s, "transition") >= len(bad)
                and s["buffer_size"] == str(len(valid)), 30, "every invalid transition refused")
-    assert dropped(s, "transition") == len(bad), s
+    assert by_cause(s, "transition") == expect, s
     assert (s["lost"], s["broken_episodes"], s["env_steps"]) == ("0", "0", str(len(valid)))
     REPORT["learner/transition"] = (len(bad), dropped(s, "transition"))
 

@@ -283,9 +283,10 @@ class TopicSchema:
         ``{<fallback>: array}``.
         """
         if self.codec == "weights":
-            from .weights import decode_weights
+            from .weights import ACTOR_META, decode_weights
 
-            version, meta, state = decode_weights(msg, limits=self.limits)
+            version, meta, state = decode_weights(msg, limits=self.limits,
+                                                  required_meta=ACTOR_META)
             return {"version": version, "meta": meta, "state": state}
         if self.type == "std_msgs/msg/Float64":
             if type(msg).__name__ != "Float64" or not hasattr(msg, "data"):

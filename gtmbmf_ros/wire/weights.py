@@ -16,6 +16,7 @@ nonfinite, integer, range).
 from __future__ import annotations
 
 import array
+import math
 import re
 from typing import Any, Mapping
 
@@ -29,6 +30,8 @@ _NAME = re.compile(r"^[A-Za-z0-9_.]+$")
 _SHAPE = re.compile(r"^(?:\d+(?:x\d+)*)?$")
 _META_KINDS = ("int", "float", "vec", "ivec")
 _MAX_INT = 2 ** 53
+# what the receiving policy rebuilds its actor from (msg_schemas/actor_weights.yaml)
+ACTOR_META = ("obs_dim", "act_dim", "hidden", "act_low", "act_high")
 
 
 def _limits(limits):
@@ -178,7 +181,8 @@ def decode_weights(msg, limits: Mapping[str, int] | None = None,
         shape = tuple(int(s) for s in spec.split("x")) if spec else ()
         if len(shape) > lim["max_ndim"]:
             raise WireError("shape", f"{name}: ndim {len(shape)}")
-        if int(np.prod(shape, dtype=np.int64)) != n:
+        # exact integers: a numpy product of huge dims overflows, or wraps round to n
+        if math.prod(shape) != n:
             raise WireError("shape", f"{name}: shape {shape} does not hold {n} values")
         state[name] = seg.reshape(shape)
     if pos != total:
