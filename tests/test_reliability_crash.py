@@ -252,7 +252,7 @@ def test_corrupt_or_foreign_checkpoint_refused(ros_env, tmp_path):
         "plain_pickle": pickle.dumps({"format": FORMAT, "agent": Evil(marker)}),
         "no_marker": None, "evil_torch": None, "other_shapes": None, "other_env": None,
     }
-    procs = {}
+    procs, written = {}, {}
     for name, data in cases.items():
         out = tmp_path / name
         out.mkdir()
@@ -267,15 +267,20 @@ def test_corrupt_or_foreign_checkpoint_refused(ros_env, tmp_path):
             _valid_checkpoint(ck, [16])
         else:
             _valid_checkpoint(ck, [32, 32], env_id="Pendulum-v1")
+        written[name] = ck.read_bytes()       # before the learner sees it
         procs[name] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
             {**graph.FAST, "resume": True, "out_dir": str(out)}))
+    assert [written[n] for n, d in cases.items() if d is not None] == \
+        [d for d in cases.values() if d is not None]
     for name, p in procs.items():
         rc = p.wait(120)
         text = ros_env.output(p)
         ck = tmp_path / name / "checkpoint.pt"
-        assert rc != 0, f"{name}: learner started on a bad checkpoint\n{text}"
-        assert "refusing to start" in text and str(ck) in text, f"{name}:\n{text}"
+        assert rc > 0, f"{name}: exit status {rc}: started on a bad checkpoint, or killed\n{text}"
+        # one clear line that names the file (the wording is the learner's)
+        assert any(str(ck) in line for line in text.splitlines()), f"{name}:\n{text}"
         assert "Traceback" not in text, f"{name}: not a clear error\n{text}"
-        assert ck.read_bytes() == (cases[name] if cases[name] is not None
-                                   else ck.read_bytes())     # left as it was
+        assert ck.read_bytes() == written[name], f"{name}: the checkpoint was changed"
+        assert sorted(f.name for f in ck.parent.iterdir()) == ["checkpoint.pt"], \
+            f"{name}: the refusing learner left files in out_dir"
     assert not marker.exists(), "a checkpoint was unpickled"
