@@ -9,9 +9,7 @@ import graph
 from probe import Probe
 
 from gtmbmf_ros.core.checkpoint import load_checkpoint
-from gtmbmf_ros.core.config import ScheduleConfig
 from gtmbmf_ros.core.results import read_csv
-from gtmbmf_ros.core.schedule import Schedule
 
 pytestmark = pytest.mark.ros
 DIMS = {"obs_dim": 3, "act_dim": 1}
@@ -45,13 +43,11 @@ def test_three_node_training_run(ros_env, probe, tmp_path):
                                                    dtype=torch.float32))
     assert buf["truncated"].sum().item() == 4               # four 200-step episodes
 
-    sch = Schedule(ScheduleConfig(pretrain_episodes=1, horizon=2, reduce_every=1))
-    expected = []
-    for _ in range(4):
-        sch.end_episode()
-        expected.append((sch.stage, sch.horizon))
     rows = read_csv(tmp_path / "episodes.csv")
-    assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == expected
+    # (stage, H) after each training episode, FAST's schedule (E_p 1, H 2, E_rd 1): stage 2
+    # at H 2 after the pre-training episode, H 1 one episode later, then H 0 = stage 3
+    assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == [(2, 2), (2, 1), (3, 0),
+                                                                     (3, 0)]
     assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]
     assert len(read_csv(tmp_path / "evals.csv")) == 3
 

@@ -20,9 +20,7 @@ from probe import Probe
 
 from gtmbmf_ros import launch
 from gtmbmf_ros.core.checkpoint import load_checkpoint
-from gtmbmf_ros.core.config import ScheduleConfig
 from gtmbmf_ros.core.results import read_csv
-from gtmbmf_ros.core.schedule import Schedule
 from gtmbmf_ros.wire.status import as_number
 
 DIMS = {"obs_dim": 3, "act_dim": 1}
@@ -143,12 +141,9 @@ def test_two_pairs_one_learner(ros_env, tmp_path):
     steps = [int(r["env_steps"]) for r in rows_ep]
     assert steps == sorted(steps) and steps[-1] == 800
     # one schedule counts the finished training episodes of both sources, in arrival order
-    sch = Schedule(ScheduleConfig(pretrain_episodes=1, horizon=2, reduce_every=1))
-    expected = []
-    for _ in range(4):
-        sch.end_episode()
-        expected.append((sch.stage, sch.horizon))
-    assert [(int(r["stage"]), int(r["horizon"])) for r in rows_ep] == expected
+    # (E_p 1, H 2, E_rd 1): the second finished episode (whichever source) is already at H 1
+    assert [(int(r["stage"]), int(r["horizon"])) for r in rows_ep] == [(2, 2), (2, 1), (3, 0),
+                                                                       (3, 0)]
     assert [int(r["episode"]) for r in rows_ep] == [0, 1, 2, 3]
     evals = read_csv(tmp_path / "evals.csv")
     assert Counter(r["source"] for r in evals) == {ns: 2 for ns in SOURCES}
