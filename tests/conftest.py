@@ -3,7 +3,8 @@
 * Outside a loopback-only network namespace every ``ros`` test (and every user of
   ``ros_env``) FAILS with an explanation: DDS must never multicast on the host network.
   ``make test`` always runs pytest through tools/in_netns.sh.
-* Without rclpy installed (a venv built without the ROS extras) they are skipped.
+* Without rclpy installed (a venv built without the ROS extras) they are skipped; on CI
+  (``CI`` set) every skip is a failure instead (tests/ci_skips.py).
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # `import rosnet` from tests
 import rosnet  # noqa: E402
+from ci_skips import pytest_make_collect_report, pytest_runtest_makereport  # noqa: E402,F401
 
 
 def _ros_gate():

@@ -289,7 +289,7 @@ def test_weights_round_trip():
 
 def test_weights_from_torch():
     need_msgs()
-    torch = pytest.importorskip("torch")
+    import torch                       # a core dependency: never a reason to skip
     lin = torch.nn.Linear(3, 4)
     _, _, state = decode_weights(encode_weights(lin.state_dict(), 0, {}))
     lin2 = torch.nn.Linear(3, 4)
