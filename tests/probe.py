@@ -24,6 +24,8 @@ class Probe:
         self.exec.add_node(self.node)
         self.lock = threading.Lock()
         self.got: dict[str, list] = {}
+        self.stamps: dict[str, list[int]] = {}     # publisher's clock, ns, per message
+        self.not_before: dict[str, int] = {}       # see forget()
         self.subscribed: set[str] = set()
         self._stop = False
         self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -38,14 +40,18 @@ class Probe:
         s = load_schema(schema)
         self.subscribed.add(topic or s.topic)
 
-        def cb(msg, key=topic or s.topic):
+        def cb(msg, info, key=topic or s.topic):
+            stamp = int(info["source_timestamp"])
             try:
                 value = decode_status(msg) if status else s.decode(msg, dims) \
                     if dims is not None else msg
             except WireError as exc:        # e.g. our own malformed test messages
                 key, value = key + "/errors", exc.cause
             with self.lock:
+                if stamp < self.not_before.get(key, 0):
+                    return
                 self.got.setdefault(key, []).append(value)
+                self.stamps.setdefault(key, []).append(stamp)
         self.node.create_subscription(s.msg_type(), topic or s.topic, cb, s.qos_profile())
 
     def hold_sim(self, ns: str = "") -> None:
@@ -61,9 +67,28 @@ class Probe:
         s = load_schema(schema)
         return self.node.create_publisher(s.msg_type(), topic or s.topic, s.qos_profile())
 
-    def messages(self, key: str) -> list:
+    def messages(self, key: str, since: int | None = None, before: int | None = None) -> list:
+        """Recorded messages under ``key``, in arrival order; ``since`` / ``before``: only
+        those published at or after / before that time (``time.time_ns()``: the source
+        timestamp is the publisher's wall clock, the same clock on this machine)."""
         with self.lock:
-            return list(self.got.get(key, []))
+            got = self.got.get(key, [])
+            if since is None and before is None:
+                return list(got)
+            lo, hi = since or 0, before if before is not None else float("inf")
+            return [m for m, t in zip(got, self.stamps.get(key, [])) if lo <= t < hi]
+
+    def forget(self, *keys: str) -> int:
+        """Drop what ``keys`` recorded, and from now on ignore messages published before
+        now that are still on their way (a killed node's last ones): what is recorded
+        next under ``keys`` was published after this call. Returns now (ns)."""
+        now = time.time_ns()
+        with self.lock:
+            for k in keys:
+                self.got.pop(k, None)
+                self.stamps.pop(k, None)
+                self.not_before[k] = now
+        return now
 
     def wait_for(self, pred: Callable[[], Any], timeout: float, what: str,
                  seen: Callable[[], Any] | None = None) -> Any:

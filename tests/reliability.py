@@ -129,10 +129,9 @@ def latest(probe, key: str, pred, timeout: float, what: str):
                           seen=lambda: (probe.messages(key) or ["nothing"])[-1])
 
 
-def clear(probe, *keys: str) -> None:
-    with probe.lock:
-        for k in keys:
-            probe.got.pop(k, None)
+def clear(probe, *keys: str) -> int:
+    """Forget ``keys``' messages, and any still in flight from before now (Probe.forget)."""
+    return probe.forget(*keys)
 
 
 def until(pred, timeout: float, what: str, interval: float = 0.01, seen=None):

@@ -28,7 +28,7 @@ def holdings_before_served(lock, rounds: int = 5) -> list[int]:
 
     t = threading.Thread(target=spin, daemon=True)
     t.start()
-    assert started.wait(30)
+    assert started.wait(120), "the spinner never got going"
     waits = []
     for _ in range(rounds):
         mark = state["count"]
@@ -36,7 +36,8 @@ def holdings_before_served(lock, rounds: int = 5) -> list[int]:
             waits.append(state["count"] - mark)
         sum(range(30000))
     stop.set()
-    t.join(30)
+    t.join(120)
+    assert not t.is_alive(), "the spinner did not stop"
     return waits
 
 
@@ -65,19 +66,21 @@ def test_reentrant_and_release_by_owner_only():
     got = threading.Event()
     t = threading.Thread(target=lambda: (lock.acquire(), got.set(), lock.release()))
     t.start()
-    t.join(10)
-    assert got.is_set()          # fully released after the nested exits
+    assert got.wait(120), "the lock was not free after the nested exits"
+    t.join(120)
+    assert not t.is_alive()
     with pytest.raises(RuntimeError):
         lock.release()
 
 
 class FakeNode:
-    """Just enough of rclpy's Node for ParamGate: set_parameters runs the callbacks, and can
-    be held open (``hold``) so another thread's change arrives mid-mirror."""
+    """Just enough of rclpy's Node for ParamGate: set_parameters runs the callbacks, and is
+    held open until ``hold`` is set, so another thread's change arrives mid-mirror."""
 
     def __init__(self) -> None:
         self.hold = threading.Event()
         self.inside = threading.Event()
+        self.held_open = None            # False: hold never came (the mirror went on alone)
         self.on_set = self.post_set = None
 
     def add_on_set_parameters_callback(self, cb):
@@ -93,7 +96,7 @@ class FakeNode:
     def set_parameters(self, params):
         result = self.on_set(params)
         self.inside.set()
-        self.hold.wait(10)
+        self.held_open = self.hold.wait(120)
         if result.successful:
             self.post_set(params)
         return [result]
@@ -109,13 +112,14 @@ def test_outside_change_during_a_mirror_is_still_validated_and_applied():
                      lambda changes: None, applied.append)
     t = threading.Thread(target=gate.mirror, args=({"horizon": 3},))
     t.start()
-    assert node.inside.wait(10)          # the training thread is mid-mirror
+    assert node.inside.wait(120)         # the training thread is mid-mirror
     bad = node.on_set([Parameter("tau", value=5.0)])
     good = [Parameter("tau", value=0.5)]
     ok = node.on_set(good)
     node.post_set(good)
     node.hold.set()
-    t.join(10)
+    t.join(120)
+    assert not t.is_alive() and node.held_open, "the mirror did not wait for the change"
     assert not bad.successful and "out of range" in bad.reason
     assert ok.successful
     assert applied == [{"tau": 0.5}]     # the mirror itself applied nothing

@@ -84,8 +84,8 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
     planted = out / ".checkpoint.pt.planted.tmp"
 
     def start():
-        time.sleep(1.0)    # what a killed learner had already sent may still be arriving:
-        #                    clear it, so that ready() sees the new learner's first messages
+        # the last learner is dead and reaped: from now on only the new one publishes, and
+        # what the dead one sent that is still on its way is dropped (published before now)
         before = link.matched_total()
         clear(probe, "learner_status", "learner_progress", "actor_weights")
         p = ros_env.spawn_node("gtmbmf_ros.nodes.learner",
@@ -94,13 +94,12 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
 
     def ready(p, before) -> dict:
         """Wait for the restarted learner, check it against the last checkpoint."""
-        status = until(lambda: probe.messages("learner_status"), 60,
-                       "learner_status") or []
-        status = status[0]
-        until(lambda: link.matched_total() > before, 30, "the new learner's subscription")
+        status = until(lambda: probe.messages("learner_status"), 120, "learner_status",
+                       seen=lambda: ros_env.output(p)[-3000:])[0]
+        until(lambda: link.matched_total() > before, 60, "the new learner's subscription")
         last = ckpts[-1] if ckpts else None
         n = last["agent"]["buffer"]["data"]["obs"].shape[0] if last else 0
-        prog = until(lambda: probe.messages("learner_progress"), 30, "learner_progress")[0]
+        prog = until(lambda: probe.messages("learner_progress"), 60, "learner_progress")[0]
         assert prog["ingested"] == n and prog["train_steps"] == n, (prog, n)
         if last is None:
             assert (status["episode"], status["buffer_size"]) == ("0", "0")
@@ -114,20 +113,36 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
         assert {k: int(status[k]) for k in expect} == expect, ros_env.output(p)
         # the actor it publishes at start-up is the checkpoint's, tensor for tensor
         w = until(lambda: [m for m in probe.messages("actor_weights")
-                           if m["version"] == expect["weights_version"]], 30, "weights")[0]
+                           if m["version"] == expect["weights_version"]], 60,
+                  f"weights version {expect['weights_version']}",
+                  seen=lambda: [m["version"] for m in probe.messages("actor_weights")])[0]
         for k, v in a["actor"].items():
             assert np.array_equal(w["state"][k], v.numpy().astype(np.float64)), k
         return status
+
+    def ingested() -> int:
+        prog = probe.messages("learner_progress")
+        return prog[-1]["ingested"] if prog else -1
+
+    def send_episode() -> list[dict]:
+        batch = rows.episode_rows(EP_LEN)
+        for r in batch:
+            link.pub.publish(link.schema.encode(r, DIMS))
+        return batch
 
     sent_since: list[dict] = []          # rows sent to the current learner incarnation
     for kill in range(KILLS + 1):
         if kill == 5:                    # a temp file from an interrupted write: ignored
             planted.write_bytes(b"not a checkpoint")
         p, before = start()
+        # every draw is made whatever happens, so the seed alone fixes the plan
         during_startup = rng.random() < 0.2 and kill not in (5, KILLS)
+        startup_delay = rng.uniform(0.3, 2.5)
+        kill_after_rows = rng.randint(1, EP_LEN)     # of the last episode, ingested ...
+        kill_delay = rng.uniform(0.0, 0.2)           # ... then this long (it goes on)
         sent_since = []
         if during_startup:
-            time.sleep(rng.uniform(0.3, 2.5))
+            time.sleep(startup_delay)    # a random moment of the start-up, not a wait
             if p.poll() is None and not probe.messages("learner_status"):
                 sigkill(p)
             else:
@@ -138,28 +153,22 @@ def test_sigkill_learner_ten_times_resumes_from_checkpoint(ros_env, probe, tmp_p
                 assert not planted.exists(), "a stale temp file was not removed"
                 assert "checkpoint write that never finished" in ros_env.output(p)
             base = buffer_matrix(ckpts[-1]).shape[0] if ckpts else 0
+            # kills by progress, not by wall-clock: by the end of incarnation k the learner
+            # has seen about 4.5 (k + 1) episodes, so checkpoints of stage 2 (episodes 5 to
+            # 34) and of stage 3 (35 on) are taken however slow the machine is
+            target_eps = 1 if kill == KILLS else max(
+                -(-9 * (kill + 1) // 2) - base // EP_LEN, 1)
+            for e in range(target_eps):
+                sent_since += send_episode()
+                last_ep = e == target_eps - 1
+                want = base + len(sent_since) - (EP_LEN - kill_after_rows
+                                                 if last_ep and kill != KILLS else 0)
+                until(lambda: ingested() >= want, 120,
+                      f"incarnation {kill}: {want} rows ingested",
+                      seen=lambda: f"ingested {ingested()}; learner alive: {p.poll() is None}")
             if kill == KILLS:            # the last one: one more episode, then a clean stop
-                deadline = None
-                batch = rows.episode_rows(EP_LEN)
-                sent_since += batch
-                for r in batch:
-                    link.pub.publish(link.schema.encode(r, DIMS))
-                until(lambda: probe.messages("learner_progress") and
-                      probe.messages("learner_progress")[-1]["ingested"]
-                      >= base + len(sent_since), 60, "the last episode")
                 break
-            deadline = time.monotonic() + rng.uniform(0.0, 3.0)
-            while time.monotonic() < deadline:
-                batch = rows.episode_rows(EP_LEN)
-                sent_since += batch
-                for r in batch:
-                    link.pub.publish(link.schema.encode(r, DIMS))
-                target = base + len(sent_since)
-                while time.monotonic() < deadline:
-                    prog = probe.messages("learner_progress")
-                    if prog and prog[-1]["ingested"] >= target:
-                        break
-                    time.sleep(0.005)
+            time.sleep(kill_delay)       # the kill lands anywhere up to the episode's end
             assert p.poll() is None, ros_env.output(p)
             sigkill(p)
 

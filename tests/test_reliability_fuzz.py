@@ -69,7 +69,7 @@ def send_counted(probe, link, msgs, status_key: str, topic: str, already: int = 
         for m in msgs[i:i + batch]:
             link.pub.publish(m)
         done += len(msgs[i:i + batch])
-        latest(probe, status_key, lambda s: dropped(s, topic) >= done, 30,
+        latest(probe, status_key, lambda s: dropped(s, topic) >= done, 60,
                f"{topic}: {done} refusals counted")
     return done
 
@@ -97,7 +97,7 @@ def test_sim_refuses_bad_commands_and_progress(ros_env, probe, tmp_path):
     prog = MatchedPublisher(probe, "learner_progress")
     cmd.wait_new(0)
     prog.wait_new(0)
-    probe.wait_for(lambda: probe.messages("observation"), 30, "the first observation")
+    probe.wait_for(lambda: probe.messages("observation"), 60, "the first observation")
 
     bad_cmd = invalid_messages("command", {"seq": 0, "action": [0.5]}, seed=1, rounds=2)
     # a plain ros2_control command (no layout, act_dim values): the lockstep sim refuses it
@@ -113,19 +113,19 @@ def test_sim_refuses_bad_commands_and_progress(ros_env, probe, tmp_path):
 
     # node level: a command of absurd magnitude is clipped, a NaN one never reaches physics
     cmd.send({"seq": 0, "action": [1e300]})
-    t0 = probe.wait_for(lambda: probe.messages("transition"), 20, "a step")[0]
+    t0 = probe.wait_for(lambda: probe.messages("transition"), 60, "a step")[0]
     assert t0["action"].tolist() == [2.0] and np.isfinite(t0["next_obs"]).all()
     nan = cmd.schema.encode({"seq": 1, "action": [0.0]}, DIMS)
     nan.data[-1] = math.nan
     cmd.pub.publish(nan)
-    s = latest(probe, "sim_status", lambda s: dropped(s, "command") == len(bad_cmd) + 1, 20,
+    s = latest(probe, "sim_status", lambda s: dropped(s, "command") == len(bad_cmd) + 1, 60,
                "the NaN command refused")
     assert s["sim_steps"] == "1"
     cmd.send({"seq": 1, "action": [-1e300]})
-    t1 = probe.wait_for(lambda: probe.messages("transition")[1:], 20, "a second step")[0]
+    t1 = probe.wait_for(lambda: probe.messages("transition")[1:], 60, "a second step")[0]
     assert t1["seq"] == 1 and t1["action"].tolist() == [-2.0]
     assert np.isfinite(t1["next_obs"]).all()
-    s = latest(probe, "sim_status", lambda s: s["sim_steps"] == "2", 20, "two steps")
+    s = latest(probe, "sim_status", lambda s: s["sim_steps"] == "2", 60, "two steps")
     assert by_cause(s, "command") == expect_cmd + Counter(nonfinite=1)
     assert by_cause(s, "learner_progress") == causes(bad_prog)
     assert s["physics_errors"] == "0" and sim.poll() is None, ros_env.output(sim)
@@ -217,7 +217,7 @@ def test_policy_refuses_bad_observations_and_weights(ros_env, probe, tmp_path):
     bad_w = bad_weights()
     for k, (kind, m) in enumerate(bad_w, 1):   # depth 1: one at a time, each one counted
         wts.pub.publish(m)
-        latest(probe, "policy_status", lambda s: dropped(s, "actor_weights") >= k, 30,
+        latest(probe, "policy_status", lambda s: dropped(s, "actor_weights") >= k, 60,
                f"weights variant {kind} refused")
     s = probe.messages("policy_status")[-1]
     assert s["weights_version"] == "-1" and s["actions"] == "0", s
@@ -225,9 +225,9 @@ def test_policy_refuses_bad_observations_and_weights(ros_env, probe, tmp_path):
 
     actor, good_w = _weights(version=7)
     wts.pub.publish(good_w)
-    latest(probe, "policy_status", lambda s: s["weights_version"] == "7", 20, "valid weights")
+    latest(probe, "policy_status", lambda s: s["weights_version"] == "7", 60, "valid weights")
     obs.send(good_obs)
-    c = probe.wait_for(lambda: probe.messages("command"), 20, "a command")[0]
+    c = probe.wait_for(lambda: probe.messages("command"), 60, "a command")[0]
     import torch
     with torch.no_grad():
         assert np.allclose(c["action"], actor(torch.tensor([[1.0, 0.0, 0.0]]))[0].numpy(),
@@ -236,11 +236,11 @@ def test_policy_refuses_bad_observations_and_weights(ros_env, probe, tmp_path):
     for seq, x in enumerate((1e300, -1e300, 3.5e38), start=1):
         obs.send({**good_obs, "seq": seq, "obs": [x, x, x], "eval": 0})
     obs.send({**good_obs, "seq": 4})
-    probe.wait_for(lambda: any(c["seq"] == 4 for c in probe.messages("command")), 20,
+    probe.wait_for(lambda: any(c["seq"] == 4 for c in probe.messages("command")), 60,
                    "the policy still answering")
     assert all(np.isfinite(c["action"]).all() and abs(c["action"][0]) <= 2.0
                for c in probe.messages("command"))
-    s = latest(probe, "policy_status", lambda s: int(s["actions"]) >= 2, 20, "status")
+    s = latest(probe, "policy_status", lambda s: int(s["actions"]) >= 2, 60, "status")
     absurd_refused = int(s.get("dropped/observation/nonfinite_action", 0))
     answered = {c["seq"] for c in probe.messages("command")}
     assert len(answered & {1, 2, 3}) + absurd_refused == 3
@@ -367,7 +367,7 @@ def test_learner_refuses_bad_transitions_and_parameters(ros_env, probe, tmp_path
         sent_bad += 1
     assert sent_bad == len(bad)
     s = latest(probe, "learner_status", lambda s: dropped(s, "transition") >= len(bad)
-               and s["buffer_size"] == str(len(valid)), 30, "every invalid transition refused")
+               and s["buffer_size"] == str(len(valid)), 60, "every invalid transition refused")
     assert by_cause(s, "transition") == expect, s
     assert (s["lost"], s["broken_episodes"], s["env_steps"]) == ("0", "0", str(len(valid)))
     REPORT["learner/transition"] = (len(bad), dropped(s, "transition"))

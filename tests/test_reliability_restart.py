@@ -29,12 +29,12 @@ from gtmbmf_ros.core.results import read_csv
 from gtmbmf_ros.wire import load_schema
 
 pytestmark = pytest.mark.ros
-RECOVER_S = 30.0
+RECOVER_S = 120.0                # the longest a restart may take (a generous bound, not a pace)
 TOTAL = 1400                     # 7 training episodes of 200 steps
 # resync_after: the sim waits for a restarted learner instead of running on without it after
-# 5 s (the default); a learner restart on a loaded 2-core CI machine can take longer than that
-# (process start, torch and rclpy imports), and running on is a different path from the one
-# this test checks (the lost episode is run again, from its start)
+# 5 s (the default); a learner restart on a loaded 2-core CI machine can take far longer than
+# that (process start, torch and rclpy imports), and running on is a different path from the
+# one this test checks (the lost episode is run again, from its start)
 RUN = {"total_steps": TOTAL, "eval_every": 2, "eval_episodes": 1, "updates_per_step": 1,
        "checkpoint_every": 1, "resume": True, "resync_after": RECOVER_S}
 
@@ -93,20 +93,21 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
 
     # -- the sim dies in the middle of training episode 1 ----------------------------------
     cut = mid_episode(probe, 1, "training episode 1 under way")
-    sigkill(procs["sim"])
+    sigkill(procs["sim"])                # (reaped: it publishes nothing after this)
     killed_at = time.monotonic()
-    time.sleep(1.0)      # what the dead sim had already sent may still be arriving; count it
-    n_before = len(probe.messages("transition"))     # as old: the new sim starts after this
-    last_old = probe.messages("transition")[-1]
+    dead = time.time_ns()                # old / new sim: published before / after this
     procs["sim"] = ros_env.spawn_node("gtmbmf_ros.nodes.sim", args)
     first_new = probe.wait_for(
-        lambda: next((t for t in probe.messages("transition")[n_before:] if not t["eval"]),
-                     None), RECOVER_S, "a training transition from the restarted sim")
+        lambda: next((t for t in probe.messages("transition", since=dead) if not t["eval"]),
+                     None), RECOVER_S, "a training transition from the restarted sim",
+        seen=lambda: ros_env.output(procs["sim"])[-2000:])
     recovery["sim"] = time.monotonic() - killed_at
-    old = [t for t in probe.messages("transition")[:n_before] if not t["eval"]]
+    # the dead sim's last messages reached the probe's reader before the new sim existed
+    old_all = probe.messages("transition", before=dead)
+    old = [t for t in old_all if not t["eval"]]
     broken = [t for t in old if t["episode"] == cut["episode"]]
     assert broken[-1]["step"] == len(broken) - 1 >= cut["step"]   # contiguous up to the kill
-    assert last_old["seq"] > 0 and probe.messages("transition")[n_before]["seq"] == 0
+    assert old_all[-1]["seq"] > 0 and probe.messages("transition", since=dead)[0]["seq"] == 0
     # the restarted sim continues the learner's count: the next training episode number,
     # the budget so far, and the evaluation block that is due after an even episode count
     s = latest(probe, "sim_status", lambda s: s["resumed_train_episodes"] != "0", RECOVER_S,
@@ -117,7 +118,7 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert len(old) - 1 <= int(s["resumed_train_steps"]) <= len(old), (s, len(old))
     assert first_new["episode"] == cut["episode"] + 1 and first_new["step"] == 0
     assert np.allclose(first_new["obs"], reset_obs(first_new["episode"]))   # a fresh reset
-    new_evals = [t for t in probe.messages("transition")[n_before:] if t["eval"]]
+    new_evals = [t for t in probe.messages("transition", since=dead) if t["eval"]]
     assert bool(new_evals) == ((cut["episode"] + 1) % RUN["eval_every"] == 0)
     st = latest(probe, "learner_status", lambda s: s["sim_restarts"] == "1", RECOVER_S,
                 "learner_status after the sim restart")
@@ -127,11 +128,12 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     cut2 = mid_episode(probe, first_new["episode"], "a training episode of the new sim")
     sigkill(procs["policy"])
     killed_at = time.monotonic()
-    time.sleep(1.0)
-    n_before = len(probe.messages("transition"))     # in-flight ones included, as above
+    dead = time.time_ns()
     procs["policy"] = ros_env.spawn_node("gtmbmf_ros.nodes.policy", args)
-    probe.wait_for(lambda: len(probe.messages("transition")) > n_before + 5, RECOVER_S,
-                   "the loop to go on with the restarted policy")
+    # the dead policy's last command can still step the sim once; 6 steps need the new one
+    probe.wait_for(lambda: len(probe.messages("transition", since=dead)) > 5, RECOVER_S,
+                   "the loop to go on with the restarted policy",
+                   seen=lambda: len(probe.messages("transition", since=dead)))
     recovery["policy"] = time.monotonic() - killed_at
     ep = [t for t in train(probe) if t["episode"] == cut2["episode"]]
     assert [t["step"] for t in ep] == list(range(len(ep))), "the episode was not continued"
@@ -146,15 +148,15 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     mid_episode(probe, cut2["episode"] + 1, "a later training episode")
     sigkill(procs["learner"])
     killed_at = time.monotonic()
+    dead = time.time_ns()
     saved = load_checkpoint(tmp_path / "checkpoint.pt")["learner"]["sources"]["."]
     lost_ep = saved["train_episodes"]        # the episode in progress: its start is lost
-    n_before = len(probe.messages("transition"))
-    time.sleep(1.0)
     procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", args)
-    again = probe.wait_for(      # (a transition or two may still have been in flight)
-        lambda: next((t for t in probe.messages("transition")[n_before:]
+    again = probe.wait_for(      # (the sim may step once or twice more before it stalls)
+        lambda: next((t for t in probe.messages("transition", since=dead)
                       if not t["eval"] and t["step"] == 0), None), RECOVER_S,
-        "training after the learner restart")
+        "training after the learner restart",
+        seen=lambda: ros_env.output(procs["learner"])[-2000:])
     recovery["learner"] = time.monotonic() - killed_at
     assert (again["episode"], again["step"]) == (lost_ep, 0), \
         f"{again}\n{ros_env.all_output()[-6000:]}"                      # run again
@@ -164,7 +166,7 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert int(s["resumed_train_steps"]) == saved["train_steps"]
 
     # -- the run ends by itself, on budget ------------------------------------------------
-    assert procs["learner"].wait(240) == 0, ros_env.all_output()
+    assert procs["learner"].wait(480) == 0, ros_env.all_output()
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert ck["agent"]["counters"]["env_steps"] == TOTAL
     assert ck["learner"]["sources"]["."]["train_steps"] == TOTAL
@@ -206,7 +208,7 @@ def test_policy_waits_for_weights(ros_env, probe, tmp_path):
     for seq in range(5):
         pub.publish(s_obs.encode({"seq": seq, "episode": 0, "step": seq, "eval": 0,
                                   "obs": [1.0, 0.0, 0.0]}, DIMS))
-    st = latest(probe, "policy_status", lambda s: s["held_no_weights"] == "5", 20,
+    st = latest(probe, "policy_status", lambda s: s["held_no_weights"] == "5", 60,
                 "5 held observations")
     assert st["actions"] == "0" and st["waiting_for_weights"] == "1"
     assert probe.messages("command") == []
@@ -219,10 +221,10 @@ def test_policy_waits_for_weights(ros_env, probe, tmp_path):
                  "random_phase": 0}})
     wpub = probe.publisher("actor_weights")
     wpub.publish(w)
-    latest(probe, "policy_status", lambda s: s["weights_version"] == "1", 20, "weights")
+    latest(probe, "policy_status", lambda s: s["weights_version"] == "1", 60, "weights")
     pub.publish(s_obs.encode({"seq": 5, "episode": 0, "step": 5, "eval": 1,
                               "obs": [1.0, 0.0, 0.0]}, DIMS))
-    cmd = probe.wait_for(lambda: probe.messages("command"), 20, "a command")
+    cmd = probe.wait_for(lambda: probe.messages("command"), 60, "a command")
     assert [c["seq"] for c in cmd] == [5]
     with torch.no_grad():
         expect = actor(torch.tensor([[1.0, 0.0, 0.0]]))[0].numpy()
@@ -236,8 +238,8 @@ def test_policy_waits_for_weights(ros_env, probe, tmp_path):
     n = len(probe.messages("command"))
     pub.publish(s_obs.encode({"seq": 6, "episode": 0, "step": 6, "eval": 0,
                               "obs": [1.0, 0.0, 0.0]}, DIMS))
-    got = probe.wait_for(lambda: probe.messages("command")[n:], 20, "an unweighted action")
+    got = probe.wait_for(lambda: probe.messages("command")[n:], 60, "an unweighted action")
     assert got[0]["seq"] == 6 and -2.0 <= got[0]["action"][0] <= 2.0
-    latest(probe, "policy_status", lambda s: s["actions_without_weights"] == "1", 20,
+    latest(probe, "policy_status", lambda s: s["actions_without_weights"] == "1", 60,
            "the unweighted action counted")
     assert eager.poll() is None

@@ -4,7 +4,6 @@ from __future__ import annotations
 import array
 import copy
 import math
-import time
 
 import numpy as np
 import pytest
@@ -39,7 +38,8 @@ def drops(status: dict, topic: str) -> dict:
 
 def latest(probe, key, pred, what):
     return probe.wait_for(lambda: next((s for s in reversed(probe.messages(key)) if pred(s)),
-                                       None), 20, what)
+                                       None), 60, what,
+                          seen=lambda: (probe.messages(key) or ["nothing"])[-1])
 
 
 @pytest.fixture
@@ -49,13 +49,16 @@ def probe(ros_env):
     p.close()
 
 
-def send(probe, topic_schema, msgs, topic=None, subscribers=1, gap=0.0):
+def send(probe, topic_schema, msgs, topic=None, subscribers=1, counted=None):
+    """Publish ``msgs`` once ``subscribers`` matched. ``counted(k)``: wait after the k-th
+    (1-based) until the node counts it, for a depth-1 topic where the next would replace it."""
     pub = probe.publisher(topic_schema, topic)
-    probe.wait_for(lambda: pub.get_subscription_count() >= subscribers, 30,
+    probe.wait_for(lambda: pub.get_subscription_count() >= subscribers, 60,
                    f"{topic_schema} subscriber")
-    for m in msgs:
+    for k, m in enumerate(msgs, 1):
         pub.publish(m)
-        time.sleep(gap)
+        if counted is not None:
+            counted(k)
 
 
 def test_sim_and_policy_drop_malformed_input(ros_env, probe, tmp_path):
@@ -80,8 +83,11 @@ def test_sim_and_policy_drop_malformed_input(ros_env, probe, tmp_path):
     w_nan.data = array.array("d", [*list(w.data)[:-1], math.nan])
     w_label = copy.deepcopy(w)
     w_label.layout.dim[-1].label = "net.0.weight:9x9"
-    # depth-1 history: space the samples so each is delivered before the next replaces it
-    send(probe, "actor_weights", [w_nan, w_label, w], gap=0.5)  # w: valid codec, wrong actor
+    # depth-1 history: each one counted before the next can replace it
+    send(probe, "actor_weights", [w_nan, w_label, w],   # w: meta the actor cannot be built from
+         counted=lambda k: latest(probe, "policy_status",
+                                  lambda s: sum(drops(s, "actor_weights").values()) >= k,
+                                  f"weights message {k} counted"))
     s = latest(probe, "policy_status",
                lambda s: sum(drops(s, "observation").values()) == 3
                and sum(drops(s, "actor_weights").values()) == 3, "policy drop counters")
