@@ -89,7 +89,13 @@ def gaps(seqs: list[int]) -> int:
 
 
 def soak(duration: float, rate: float = 50.0, seed: int = 0, change_every: float = 5.0,
-         warmup: float | None = None, out: Path | None = None, log=print) -> dict:
+         warmup: float | None = None, out: Path | None = None, log=print,
+         min_changes: int = 0, min_rss_samples: int = 0,
+         max_duration: float | None = None) -> dict:
+    """Run for ``duration`` s, and beyond it (up to ``max_duration``) until at least
+    ``min_changes`` parameter changes were sent and every node has ``min_rss_samples`` RSS
+    samples: on a loaded machine a change can take seconds, and a test that needs a number
+    of them waits for them rather than for a time."""
     from probe import Probe
     from reliability import rss_kb
     from rosnet import RosNet, netns_problem
@@ -122,7 +128,20 @@ def soak(duration: float, rate: float = 50.0, seed: int = 0, change_every: float
         last = {"learner": {}, "policy": {}}
         next_change = t0 + change_every
         next_rss = t0
-        while time.monotonic() - t0 < duration:
+        def more() -> bool:
+            elapsed = time.monotonic() - t0
+            if elapsed < duration:
+                return True
+            short = changes["sent"] < min_changes or \
+                min(len(v) for v in rss.values()) < min_rss_samples
+            if short and max_duration is not None and elapsed >= max_duration:
+                raise TimeoutError(
+                    f"after {elapsed:.0f} s: {changes['sent']} of {min_changes} parameter "
+                    f"changes sent, RSS samples {[len(v) for v in rss.values()]} of "
+                    f"{min_rss_samples}")
+            return short
+
+        while more():
             now = time.monotonic()
             dead = {n: p.returncode for n, p in procs.items() if p.poll() is not None}
             if dead:

@@ -1,6 +1,8 @@
-"""The CI variant of bench/soak.py: 32 s of real-time running (50 Hz) with random live
-parameter changes. No crash, no message lost on the reliable topics, every valid change
-accepted and in force, bounded memory growth (generous: < 50 MB per node after warm-up)."""
+"""The CI variant of bench/soak.py: at least 32 s of real-time running (50 Hz) with random
+live parameter changes, and on until 10 changes were made and each node's memory sampled 5
+times (a loaded machine is slower at both; 300 s at most). No crash, no message lost on the
+reliable topics, every valid change accepted and in force, bounded memory growth (generous:
+< 50 MB per node after warm-up)."""
 from __future__ import annotations
 
 import importlib.util
@@ -22,7 +24,8 @@ def load_soak():
 def test_soak_realtime_with_live_changes(tmp_path):
     soak = load_soak()
     r = soak.soak(duration=32, rate=50, seed=1, change_every=2.0, warmup=10,
-                  out=tmp_path, log=lambda *_: None)
+                  out=tmp_path, log=lambda *_: None, min_changes=10, min_rss_samples=5,
+                  max_duration=300)
     print("\n" + soak.table(r))
     assert r["exit_codes"] == {"sim": 0, "policy": 0, "learner": 0}
     for k in ("observation_gaps", "transition_gaps", "command_gaps", "observation_dups",
