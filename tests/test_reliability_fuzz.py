@@ -2,11 +2,13 @@
 
 Each topic gets seeded invalid variants of a valid message (wrong labels, sizes, strides,
 offsets, missing/extra dims, short/long/empty/huge data, NaN/Inf, fractions, out-of-range
-values and flags; each one checked to be invalid by the msg_schemas contract before it is
-sent), interleaved with valid ones where the node's output shows what it accepted. The nodes
-run as separate processes; the test is the other side. Counted: what was sent, what each node
-refused (its drop counters); asserted: no crash, every invalid message refused, nothing invalid
-in the learner's buffer (its checkpoint), no invalid parameter accepted.
+values and flags), defined from msg_schemas/ alone (tests/reliability.py: each names the rule
+it breaks; one the codec accepts fails the test before anything is sent), interleaved with
+valid ones where the node's output shows what it accepted. The nodes run as separate
+processes; the test is the other side. Counted: what was sent, what each node refused (its
+drop counters, cause by cause); asserted: no crash, every invalid message refused for the
+contract's cause, nothing invalid in the learner's buffer (its checkpoint), no invalid
+parameter accepted.
 """
 from __future__ import annotations
 
