@@ -13,6 +13,8 @@ lost, which was run again.
 """
 from __future__ import annotations
 
+import os
+import signal
 import time
 
 import numpy as np
@@ -80,6 +82,40 @@ def mid_episode(probe, min_episode: int, what: str) -> dict:
                                         and 60 <= t["step"] <= 140), None), 120, what)
 
 
+def freeze_mid_episode(probe, procs, born: int, min_episode: int, what: str) -> dict:
+    """Stop the policy (SIGSTOP) in the middle of a training episode >= min_episode; returns
+    the sim's last transition, the policy left stopped: the sim waits for its command,
+    re-sending the observation. The probe lags the sim on a loaded machine, so where the sim
+    really is is read after the stop: once a status it published since shows two more
+    re-sends, and the probe holds every step that status counts. At an episode's end or in
+    an evaluation the policy goes on and a later training episode is tried. ``born``: when
+    the current sim started (``time.time_ns()``; 0 for the first one)."""
+    policy = procs["policy"]
+    while True:
+        mid_episode(probe, min_episode, what)
+        os.kill(policy.pid, signal.SIGSTOP)
+        stopped = time.time_ns()
+        first = probe.wait_for(lambda: probe.messages("sim_status", since=stopped), RECOVER_S,
+                               "a sim_status after the policy stopped")[0]
+        idle = probe.wait_for(lambda: next(
+            (s for s in probe.messages("sim_status", since=stopped)
+             if int(s["resends"]) >= int(first["resends"]) + 2), None), RECOVER_S,
+            "the sim re-sending its observation to the stopped policy",
+            seen=lambda: probe.messages("sim_status")[-1:])
+        steps = int(idle["sim_steps"])
+        sent = probe.wait_for(lambda: (lambda m: m if len(m) >= steps else None)(
+            probe.messages("transition", since=born)), RECOVER_S,
+            f"the probe to hold the {steps} steps of the sim",
+            seen=lambda: len(probe.messages("transition", since=born)))
+        assert len(sent) == steps, (len(sent), idle)
+        last = sent[-1]
+        if not (last["eval"] or last["terminated"] or last["truncated"]) \
+                and last["episode"] >= min_episode:
+            return last
+        os.kill(policy.pid, signal.SIGCONT)
+        min_episode = max(t["episode"] for t in sent if not t["eval"]) + 1
+
+
 def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     probe = recorder
     probe.listen("transition", DIMS)
@@ -92,10 +128,11 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     recovery = {}
 
     # -- the sim dies in the middle of training episode 1 ----------------------------------
-    cut = mid_episode(probe, 1, "training episode 1 under way")
+    cut = freeze_mid_episode(probe, procs, 0, 1, "a training episode >= 1 under way")
     sigkill(procs["sim"])                # (reaped: it publishes nothing after this)
     killed_at = time.monotonic()
     dead = time.time_ns()                # old / new sim: published before / after this
+    os.kill(procs["policy"].pid, signal.SIGCONT)
     procs["sim"] = ros_env.spawn_node("gtmbmf_ros.nodes.sim", args)
     first_new = probe.wait_for(
         lambda: next((t for t in probe.messages("transition", since=dead) if not t["eval"]),
@@ -106,7 +143,7 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     old_all = probe.messages("transition", before=dead)
     old = [t for t in old_all if not t["eval"]]
     broken = [t for t in old if t["episode"] == cut["episode"]]
-    assert broken[-1]["step"] == len(broken) - 1 >= cut["step"]   # contiguous up to the kill
+    assert broken[-1]["step"] == len(broken) - 1 == cut["step"]   # contiguous up to the kill
     assert old_all[-1]["seq"] > 0 and probe.messages("transition", since=dead)[0]["seq"] == 0
     # the restarted sim continues the learner's count: the next training episode number,
     # the budget so far, and the evaluation block that is due after an even episode count
@@ -125,12 +162,13 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert st["broken_episodes"] == "1" and st["lost"] == "0", st
 
     # -- the policy dies in the middle of a later training episode --------------------------
-    cut2 = mid_episode(probe, first_new["episode"], "a training episode of the new sim")
-    sigkill(procs["policy"])
+    sim_born = dead
+    cut2 = freeze_mid_episode(probe, procs, sim_born, first_new["episode"],
+                              "a training episode of the new sim")
+    sigkill(procs["policy"])             # (stopped: it died where it stood)
     killed_at = time.monotonic()
     dead = time.time_ns()
     procs["policy"] = ros_env.spawn_node("gtmbmf_ros.nodes.policy", args)
-    # the dead policy's last command can still step the sim once; 6 steps need the new one
     probe.wait_for(lambda: len(probe.messages("transition", since=dead)) > 5, RECOVER_S,
                    "the loop to go on with the restarted policy",
                    seen=lambda: len(probe.messages("transition", since=dead)))
@@ -145,14 +183,17 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert all(p["actions_without_weights"] == "0" for p in probe.messages("policy_status"))
 
     # -- the learner dies in the middle of a later training episode -------------------------
-    mid_episode(probe, cut2["episode"] + 1, "a later training episode")
+    cut3 = freeze_mid_episode(probe, procs, sim_born, cut2["episode"] + 1,
+                              "a later training episode")
     sigkill(procs["learner"])
     killed_at = time.monotonic()
     dead = time.time_ns()
     saved = load_checkpoint(tmp_path / "checkpoint.pt")["learner"]["sources"]["."]
     lost_ep = saved["train_episodes"]        # the episode in progress: its start is lost
+    assert lost_ep == cut3["episode"], (saved, cut3)
+    os.kill(procs["policy"].pid, signal.SIGCONT)
     procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", args)
-    again = probe.wait_for(      # (the sim may step once or twice more before it stalls)
+    again = probe.wait_for(      # (the sim steps once more, then waits for the learner)
         lambda: next((t for t in probe.messages("transition", since=dead)
                       if not t["eval"] and t["step"] == 0), None), RECOVER_S,
         "training after the learner restart",
@@ -170,13 +211,20 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert ck["agent"]["counters"]["env_steps"] == TOTAL
     assert ck["learner"]["sources"]["."]["train_steps"] == TOTAL
+
     # the buffer holds every training transition the sims sent but the abandoned start of
     # the episode the learner lost (it was run again), in order
-    sent = train(probe)
-    first = next(i for i, t in enumerate(sent) if t["episode"] == lost_ep)
-    restart = next(i for i in range(first + 1, len(sent))
-                   if sent[i]["episode"] == lost_ep and sent[i]["step"] == 0)
-    kept = sent[:first] + sent[restart:]
+    def kept_rows():
+        sent = train(probe)
+        first = next(i for i, t in enumerate(sent) if t["episode"] == lost_ep)
+        restart = next((i for i in range(first + 1, len(sent))
+                        if sent[i]["episode"] == lost_ep and sent[i]["step"] == 0), None)
+        return first, restart, [] if restart is None else sent[:first] + sent[restart:]
+    # the probe can lag the run on a loaded machine: wait until it holds the run's budget
+    probe.wait_for(lambda: len(kept_rows()[2]) >= TOTAL, 60,
+                   f"the probe to hold the run's {TOTAL} kept training transitions",
+                   seen=lambda: len(kept_rows()[2]))
+    first, restart, kept = kept_rows()
     assert len(kept) == TOTAL, "training transitions lost or duplicated"
     assert np.array_equal(buffer_matrix(ck), row_matrix(kept))
     status = probe.messages("learner_status")[-1]       # the restarted learner's own counts

@@ -26,7 +26,13 @@ def test_three_node_training_run(ros_env, probe, tmp_path):
     probe.listen("transition", DIMS)
     probe.listen("policy_status", status=True)
     procs = graph.start(ros_env, tmp_path)
-    assert procs["learner"].wait(240) == 0, ros_env.all_output()
+    assert procs["learner"].wait(480) == 0, ros_env.all_output()
+    # the probe's executor can lag the run on a loaded machine: wait for what the run sent
+    # (training steps + three 200-step evaluation episodes) before reading it
+    want = graph.FAST["total_steps"] + 3 * 200
+    probe.wait_for(lambda: len(probe.messages("transition")) >= want, 60,
+                   f"the probe to hold the run's {want} transitions",
+                   seen=lambda: len(probe.messages("transition")))
 
     sent = probe.messages("transition")
     train = [t for t in sent if not t["eval"]]

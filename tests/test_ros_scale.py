@@ -93,7 +93,15 @@ def test_two_pairs_one_learner(ros_env, tmp_path):
         for k, v in SCALE.items():
             args += ["--set", f"{k}={launch.ros_value(v)}"]
         proc = ros_env.spawn_node("gtmbmf_ros.launch", args)
-        assert proc.wait(150) == 0, ros_env.all_output()
+        assert proc.wait(300) == 0, ros_env.all_output()
+        # the probe's executor can lag the run on a loaded machine: wait for what each sim
+        # sent (training steps + two 200-step evaluation episodes) before reading it
+        want = SCALE["total_steps"] + 2 * 200
+        probe.wait_for(lambda: all(len(probe.messages(f"{ns}/transition")) >= want
+                                   for ns in SOURCES), 60,
+                       f"the probe to hold {want} transitions of each source",
+                       seen=lambda: {ns: len(probe.messages(f"{ns}/transition"))
+                                     for ns in SOURCES})
         sent = {ns: probe.messages(f"{ns}/transition") for ns in SOURCES}
         policy = {ns: probe.messages(f"{ns}/policy_status") for ns in SOURCES}
         sims = {ns: probe.messages(f"{ns}/sim_status") for ns in SOURCES}
