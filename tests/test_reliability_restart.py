@@ -127,7 +127,7 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
              for n in ("learner", "policy", "sim")}
     recovery = {}
 
-    # -- the sim dies in the middle of training episode 1 ----------------------------------
+    # -- the sim dies in the middle of a training episode (1 or later) --------------------
     cut = freeze_mid_episode(probe, procs, 0, 1, "a training episode >= 1 under way")
     sigkill(procs["sim"])                # (reaped: it publishes nothing after this)
     killed_at = time.monotonic()
@@ -155,7 +155,9 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert len(old) - 1 <= int(s["resumed_train_steps"]) <= len(old), (s, len(old))
     assert first_new["episode"] == cut["episode"] + 1 and first_new["step"] == 0
     assert np.allclose(first_new["obs"], reset_obs(first_new["episode"]))   # a fresh reset
-    new_evals = [t for t in probe.messages("transition", since=dead) if t["eval"]]
+    new = probe.messages("transition", since=dead)
+    new_evals = [t for t in new[:next(i for i, t in enumerate(new) if not t["eval"])]
+                 if t["eval"]]                       # the block before its first training step
     assert bool(new_evals) == ((cut["episode"] + 1) % RUN["eval_every"] == 0)
     st = latest(probe, "learner_status", lambda s: s["sim_restarts"] == "1", RECOVER_S,
                 "learner_status after the sim restart")
