@@ -13,6 +13,8 @@ lost, which was run again.
 """
 from __future__ import annotations
 
+import os
+import signal
 import time
 
 import numpy as np
@@ -29,12 +31,12 @@ from gtmbmf_ros.core.results import read_csv
 from gtmbmf_ros.wire import load_schema
 
 pytestmark = pytest.mark.ros
-RECOVER_S = 30.0
+RECOVER_S = 120.0                # the longest a restart may take (a generous bound, not a pace)
 TOTAL = 1400                     # 7 training episodes of 200 steps
 # resync_after: the sim waits for a restarted learner instead of running on without it after
-# 5 s (the default); a learner restart on a loaded 2-core CI machine can take longer than that
-# (process start, torch and rclpy imports), and running on is a different path from the one
-# this test checks (the lost episode is run again, from its start)
+# 5 s (the default); a learner restart on a loaded 2-core CI machine can take far longer than
+# that (process start, torch and rclpy imports), and running on is a different path from the
+# one this test checks (the lost episode is run again, from its start)
 RUN = {"total_steps": TOTAL, "eval_every": 2, "eval_episodes": 1, "updates_per_step": 1,
        "checkpoint_every": 1, "resync_after": RECOVER_S}
 
@@ -80,6 +82,40 @@ def mid_episode(probe, min_episode: int, what: str) -> dict:
                                         and 60 <= t["step"] <= 140), None), 120, what)
 
 
+def freeze_mid_episode(probe, procs, born: int, min_episode: int, what: str) -> dict:
+    """Stop the policy (SIGSTOP) in the middle of a training episode >= min_episode; returns
+    the sim's last transition, the policy left stopped: the sim waits for its command,
+    re-sending the observation. The probe lags the sim on a loaded machine, so where the sim
+    really is is read after the stop: once a status it published since shows two more
+    re-sends, and the probe holds every step that status counts. At an episode's end or in
+    an evaluation the policy goes on and a later training episode is tried. ``born``: when
+    the current sim started (``time.time_ns()``; 0 for the first one)."""
+    policy = procs["policy"]
+    while True:
+        mid_episode(probe, min_episode, what)
+        os.kill(policy.pid, signal.SIGSTOP)
+        stopped = time.time_ns()
+        first = probe.wait_for(lambda: probe.messages("sim_status", since=stopped), RECOVER_S,
+                               "a sim_status after the policy stopped")[0]
+        idle = probe.wait_for(lambda: next(
+            (s for s in probe.messages("sim_status", since=stopped)
+             if int(s["resends"]) >= int(first["resends"]) + 2), None), RECOVER_S,
+            "the sim re-sending its observation to the stopped policy",
+            seen=lambda: probe.messages("sim_status")[-1:])
+        steps = int(idle["sim_steps"])
+        sent = probe.wait_for(lambda: (lambda m: m if len(m) >= steps else None)(
+            probe.messages("transition", since=born)), RECOVER_S,
+            f"the probe to hold the {steps} steps of the sim",
+            seen=lambda: len(probe.messages("transition", since=born)))
+        assert len(sent) == steps, (len(sent), idle)
+        last = sent[-1]
+        if not (last["eval"] or last["terminated"] or last["truncated"]) \
+                and last["episode"] >= min_episode:
+            return last
+        os.kill(policy.pid, signal.SIGCONT)
+        min_episode = max(t["episode"] for t in sent if not t["eval"]) + 1
+
+
 def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     probe = recorder
     probe.listen("transition", DIMS)
@@ -91,22 +127,24 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
              for n in ("learner", "policy", "sim")}
     recovery = {}
 
-    # -- the sim dies in the middle of training episode 1 ----------------------------------
-    cut = mid_episode(probe, 1, "training episode 1 under way")
-    sigkill(procs["sim"])
+    # -- the sim dies in the middle of a training episode (1 or later) --------------------
+    cut = freeze_mid_episode(probe, procs, 0, 1, "a training episode >= 1 under way")
+    sigkill(procs["sim"])                # (reaped: it publishes nothing after this)
     killed_at = time.monotonic()
-    time.sleep(1.0)      # what the dead sim had already sent may still be arriving; count it
-    n_before = len(probe.messages("transition"))     # as old: the new sim starts after this
-    last_old = probe.messages("transition")[-1]
+    dead = time.time_ns()                # old / new sim: published before / after this
+    os.kill(procs["policy"].pid, signal.SIGCONT)
     procs["sim"] = ros_env.spawn_node("gtmbmf_ros.nodes.sim", args)
     first_new = probe.wait_for(
-        lambda: next((t for t in probe.messages("transition")[n_before:] if not t["eval"]),
-                     None), RECOVER_S, "a training transition from the restarted sim")
+        lambda: next((t for t in probe.messages("transition", since=dead) if not t["eval"]),
+                     None), RECOVER_S, "a training transition from the restarted sim",
+        seen=lambda: ros_env.output(procs["sim"])[-2000:])
     recovery["sim"] = time.monotonic() - killed_at
-    old = [t for t in probe.messages("transition")[:n_before] if not t["eval"]]
+    # the dead sim's last messages reached the probe's reader before the new sim existed
+    old_all = probe.messages("transition", before=dead)
+    old = [t for t in old_all if not t["eval"]]
     broken = [t for t in old if t["episode"] == cut["episode"]]
-    assert broken[-1]["step"] == len(broken) - 1 >= cut["step"]   # contiguous up to the kill
-    assert last_old["seq"] > 0 and probe.messages("transition")[n_before]["seq"] == 0
+    assert broken[-1]["step"] == len(broken) - 1 == cut["step"]   # contiguous up to the kill
+    assert old_all[-1]["seq"] > 0 and probe.messages("transition", since=dead)[0]["seq"] == 0
     # the restarted sim continues the learner's count: the next training episode number,
     # the budget so far, and the evaluation block that is due after an even episode count
     s = latest(probe, "sim_status", lambda s: s["resumed_train_episodes"] != "0", RECOVER_S,
@@ -117,21 +155,25 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert len(old) - 1 <= int(s["resumed_train_steps"]) <= len(old), (s, len(old))
     assert first_new["episode"] == cut["episode"] + 1 and first_new["step"] == 0
     assert np.allclose(first_new["obs"], reset_obs(first_new["episode"]))   # a fresh reset
-    new_evals = [t for t in probe.messages("transition")[n_before:] if t["eval"]]
+    new = probe.messages("transition", since=dead)
+    new_evals = [t for t in new[:next(i for i, t in enumerate(new) if not t["eval"])]
+                 if t["eval"]]                       # the block before its first training step
     assert bool(new_evals) == ((cut["episode"] + 1) % RUN["eval_every"] == 0)
     st = latest(probe, "learner_status", lambda s: s["sim_restarts"] == "1", RECOVER_S,
                 "learner_status after the sim restart")
     assert st["broken_episodes"] == "1" and st["lost"] == "0", st
 
     # -- the policy dies in the middle of a later training episode --------------------------
-    cut2 = mid_episode(probe, first_new["episode"], "a training episode of the new sim")
-    sigkill(procs["policy"])
+    sim_born = dead
+    cut2 = freeze_mid_episode(probe, procs, sim_born, first_new["episode"],
+                              "a training episode of the new sim")
+    sigkill(procs["policy"])             # (stopped: it died where it stood)
     killed_at = time.monotonic()
-    time.sleep(1.0)
-    n_before = len(probe.messages("transition"))     # in-flight ones included, as above
+    dead = time.time_ns()
     procs["policy"] = ros_env.spawn_node("gtmbmf_ros.nodes.policy", args)
-    probe.wait_for(lambda: len(probe.messages("transition")) > n_before + 5, RECOVER_S,
-                   "the loop to go on with the restarted policy")
+    probe.wait_for(lambda: len(probe.messages("transition", since=dead)) > 5, RECOVER_S,
+                   "the loop to go on with the restarted policy",
+                   seen=lambda: len(probe.messages("transition", since=dead)))
     recovery["policy"] = time.monotonic() - killed_at
     ep = [t for t in train(probe) if t["episode"] == cut2["episode"]]
     assert [t["step"] for t in ep] == list(range(len(ep))), "the episode was not continued"
@@ -143,19 +185,22 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert all(p["actions_without_weights"] == "0" for p in probe.messages("policy_status"))
 
     # -- the learner dies in the middle of a later training episode -------------------------
-    mid_episode(probe, cut2["episode"] + 1, "a later training episode")
+    cut3 = freeze_mid_episode(probe, procs, sim_born, cut2["episode"] + 1,
+                              "a later training episode")
     sigkill(procs["learner"])
     killed_at = time.monotonic()
+    dead = time.time_ns()
     saved = load_checkpoint(tmp_path / "checkpoint.pt")["session"]["sources"]["."]
     lost_ep = saved["train_episodes"]        # the episode in progress: its start is lost
-    n_before = len(probe.messages("transition"))
-    time.sleep(1.0)
+    assert lost_ep == cut3["episode"], (saved, cut3)
+    os.kill(procs["policy"].pid, signal.SIGCONT)
     procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
         {**graph.FAST, **RUN, "out_dir": str(tmp_path), "resume": True}))
-    again = probe.wait_for(      # (a transition or two may still have been in flight)
-        lambda: next((t for t in probe.messages("transition")[n_before:]
+    again = probe.wait_for(      # (the sim steps once more, then waits for the learner)
+        lambda: next((t for t in probe.messages("transition", since=dead)
                       if not t["eval"] and t["step"] == 0), None), RECOVER_S,
-        "training after the learner restart")
+        "training after the learner restart",
+        seen=lambda: ros_env.output(procs["learner"])[-2000:])
     recovery["learner"] = time.monotonic() - killed_at
     assert (again["episode"], again["step"]) == (lost_ep, 0), \
         f"{again}\n{ros_env.all_output()[-6000:]}"                      # run again
@@ -165,17 +210,24 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     assert int(s["resumed_train_steps"]) == saved["train_steps"]
 
     # -- the run ends by itself, on budget ------------------------------------------------
-    assert procs["learner"].wait(240) == 0, ros_env.all_output()
+    assert procs["learner"].wait(480) == 0, ros_env.all_output()
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert ck["agent"]["counters"]["env_steps"] == TOTAL
     assert ck["session"]["sources"]["."]["train_steps"] == TOTAL
+
     # the buffer holds every training transition the sims sent but the abandoned start of
     # the episode the learner lost (it was run again), in order
-    sent = train(probe)
-    first = next(i for i, t in enumerate(sent) if t["episode"] == lost_ep)
-    restart = next(i for i in range(first + 1, len(sent))
-                   if sent[i]["episode"] == lost_ep and sent[i]["step"] == 0)
-    kept = sent[:first] + sent[restart:]
+    def kept_rows():
+        sent = train(probe)
+        first = next(i for i, t in enumerate(sent) if t["episode"] == lost_ep)
+        restart = next((i for i in range(first + 1, len(sent))
+                        if sent[i]["episode"] == lost_ep and sent[i]["step"] == 0), None)
+        return first, restart, [] if restart is None else sent[:first] + sent[restart:]
+    # the probe can lag the run on a loaded machine: wait until it holds the run's budget
+    probe.wait_for(lambda: len(kept_rows()[2]) >= TOTAL, 60,
+                   f"the probe to hold the run's {TOTAL} kept training transitions",
+                   seen=lambda: len(kept_rows()[2]))
+    first, restart, kept = kept_rows()
     assert len(kept) == TOTAL, "training transitions lost or duplicated"
     assert np.array_equal(buffer_matrix(ck), row_matrix(kept))
     status = probe.messages("learner_status")[-1]       # the restarted learner's own counts
@@ -207,7 +259,7 @@ def test_policy_waits_for_weights(ros_env, probe, tmp_path):
     for seq in range(5):
         pub.publish(s_obs.encode({"seq": seq, "episode": 0, "step": seq, "eval": 0,
                                   "obs": [1.0, 0.0, 0.0]}, DIMS))
-    st = latest(probe, "policy_status", lambda s: s["held_no_weights"] == "5", 20,
+    st = latest(probe, "policy_status", lambda s: s["held_no_weights"] == "5", 60,
                 "5 held observations")
     assert st["actions"] == "0" and st["waiting_for_weights"] == "1"
     assert probe.messages("command") == []
@@ -220,10 +272,10 @@ def test_policy_waits_for_weights(ros_env, probe, tmp_path):
                  "random_phase": 0}})
     wpub = probe.publisher("actor_weights")
     wpub.publish(w)
-    latest(probe, "policy_status", lambda s: s["weights_version"] == "1", 20, "weights")
+    latest(probe, "policy_status", lambda s: s["weights_version"] == "1", 60, "weights")
     pub.publish(s_obs.encode({"seq": 5, "episode": 0, "step": 5, "eval": 1,
                               "obs": [1.0, 0.0, 0.0]}, DIMS))
-    cmd = probe.wait_for(lambda: probe.messages("command"), 20, "a command")
+    cmd = probe.wait_for(lambda: probe.messages("command"), 60, "a command")
     assert [c["seq"] for c in cmd] == [5]
     with torch.no_grad():
         expect = actor(torch.tensor([[1.0, 0.0, 0.0]]))[0].numpy()
@@ -237,8 +289,8 @@ def test_policy_waits_for_weights(ros_env, probe, tmp_path):
     n = len(probe.messages("command"))
     pub.publish(s_obs.encode({"seq": 6, "episode": 0, "step": 6, "eval": 0,
                               "obs": [1.0, 0.0, 0.0]}, DIMS))
-    got = probe.wait_for(lambda: probe.messages("command")[n:], 20, "an unweighted action")
+    got = probe.wait_for(lambda: probe.messages("command")[n:], 60, "an unweighted action")
     assert got[0]["seq"] == 6 and -2.0 <= got[0]["action"][0] <= 2.0
-    latest(probe, "policy_status", lambda s: s["actions_without_weights"] == "1", 20,
+    latest(probe, "policy_status", lambda s: s["actions_without_weights"] == "1", 60,
            "the unweighted action counted")
     assert eager.poll() is None

@@ -9,9 +9,7 @@ import graph
 from probe import Probe
 
 from gtmbmf_ros.core.checkpoint import load_checkpoint
-from gtmbmf_ros.core.config import ScheduleConfig
 from gtmbmf_ros.core.results import read_csv
-from gtmbmf_ros.core.schedule import Schedule
 
 pytestmark = pytest.mark.ros
 DIMS = {"obs_dim": 3, "act_dim": 1}
@@ -28,7 +26,13 @@ def test_three_node_training_run(ros_env, probe, tmp_path):
     probe.listen("transition", DIMS)
     probe.listen("policy_status", status=True)
     procs = graph.start(ros_env, tmp_path)
-    assert procs["learner"].wait(240) == 0, ros_env.all_output()
+    assert procs["learner"].wait(480) == 0, ros_env.all_output()
+    # the probe's executor can lag the run on a loaded machine: wait for what the run sent
+    # (training steps + three 200-step evaluation episodes) before reading it
+    want = graph.FAST["total_steps"] + 3 * 200
+    probe.wait_for(lambda: len(probe.messages("transition")) >= want, 60,
+                   f"the probe to hold the run's {want} transitions",
+                   seen=lambda: len(probe.messages("transition")))
 
     sent = probe.messages("transition")
     train = [t for t in sent if not t["eval"]]
@@ -45,13 +49,11 @@ def test_three_node_training_run(ros_env, probe, tmp_path):
                                                    dtype=torch.float32))
     assert buf["truncated"].sum().item() == 4               # four 200-step episodes
 
-    sch = Schedule(ScheduleConfig(pretrain_episodes=1, horizon=2, reduce_every=1))
-    expected = []
-    for _ in range(4):
-        expected.append((sch.stage, sch.horizon))      # the stage and H it ran at
-        sch.end_episode()
     rows = read_csv(tmp_path / "episodes.csv")
-    assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == expected
+    # (stage, H) each training episode ran at, FAST's schedule (E_p 1, H 2, E_rd 1): the
+    # pre-training episode, then stage 2 at H 2, H 1 one episode later, then H 0 = stage 3
+    assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == [(1, 2), (2, 2), (2, 1),
+                                                                     (3, 0)]
     assert [int(r["env_steps"]) for r in rows] == [200, 400, 600, 800]
     assert len(read_csv(tmp_path / "evals.csv")) == 3
 

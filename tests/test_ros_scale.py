@@ -21,9 +21,7 @@ from reliability import source_counts
 
 from gtmbmf_ros import launch
 from gtmbmf_ros.core.checkpoint import load_checkpoint
-from gtmbmf_ros.core.config import ScheduleConfig
 from gtmbmf_ros.core.results import read_csv
-from gtmbmf_ros.core.schedule import Schedule
 from gtmbmf_ros.wire.status import as_number
 
 DIMS = {"obs_dim": 3, "act_dim": 1}
@@ -102,7 +100,15 @@ def test_two_pairs_one_learner(ros_env, tmp_path):
         for k, v in SCALE.items():
             args += ["--set", f"{k}={launch.ros_value(v)}"]
         proc = ros_env.spawn_node("gtmbmf_ros.launch", args)
-        assert proc.wait(150) == 0, ros_env.all_output()
+        assert proc.wait(300) == 0, ros_env.all_output()
+        # the probe's executor can lag the run on a loaded machine: wait for what each sim
+        # sent (training steps + two 200-step evaluation episodes) before reading it
+        want = SCALE["total_steps"] + 2 * 200
+        probe.wait_for(lambda: all(len(probe.messages(f"{ns}/transition")) >= want
+                                   for ns in SOURCES), 60,
+                       f"the probe to hold {want} transitions of each source",
+                       seen=lambda: {ns: len(probe.messages(f"{ns}/transition"))
+                                     for ns in SOURCES})
         sent = {ns: probe.messages(f"{ns}/transition") for ns in SOURCES}
         policy = {ns: probe.messages(f"{ns}/policy_status") for ns in SOURCES}
         sims = {ns: probe.messages(f"{ns}/sim_status") for ns in SOURCES}
@@ -150,12 +156,10 @@ def test_two_pairs_one_learner(ros_env, tmp_path):
     steps = [int(r["env_steps"]) for r in rows_ep]
     assert steps == sorted(steps) and steps[-1] == 800
     # one schedule counts the finished training episodes of both sources, in arrival order
-    sch = Schedule(ScheduleConfig(pretrain_episodes=1, horizon=2, reduce_every=1))
-    expected = []
-    for _ in range(4):
-        expected.append((sch.stage, sch.horizon))      # the stage and H it ran at
-        sch.end_episode()
-    assert [(int(r["stage"]), int(r["horizon"])) for r in rows_ep] == expected
+    # (stage, H) each finished episode (whichever source) ran at, (E_p 1, H 2, E_rd 1): the
+    # first one ends stage 1, the third runs at H 1, the fourth in stage 3
+    assert [(int(r["stage"]), int(r["horizon"])) for r in rows_ep] == [(1, 2), (2, 2), (2, 1),
+                                                                       (3, 0)]
     assert [int(r["episode"]) for r in rows_ep] == [0, 1, 2, 3]
     evals = read_csv(tmp_path / "evals.csv")
     assert Counter(r["source"] for r in evals) == {ns: 2 for ns in SOURCES}
