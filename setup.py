@@ -80,6 +80,7 @@ setup(
             "policy = gtmbmf_ros.nodes.policy:main",
             "learner = gtmbmf_ros.nodes.learner:main",
             "recorder = gtmbmf_ros.nodes.recorder:main",
+            "evaluator = gtmbmf_ros.nodes.evaluator:main",
             "gtmbmf-launch = gtmbmf_ros.launch:main",
             "gtmbmf-train = gtmbmf_ros.core.trainer:main",
             "gtmbmf-bag = gtmbmf_ros.bagtool:main",

@@ -61,7 +61,7 @@ def test_setup_py_metadata():
     kw = _setup_call()
     scripts = ast.literal_eval(kw["entry_points"])["console_scripts"]
     names = {s.split("=")[0].strip(): s.split("=")[1].strip() for s in scripts}
-    for exe in ("sim", "policy", "learner", "recorder"):
+    for exe in ("sim", "policy", "learner", "recorder", "evaluator"):
         assert names[exe] == f"gtmbmf_ros.nodes.{exe}:main"
     assert names["gtmbmf-launch"] == "gtmbmf_ros.launch:main"
     assert names["gtmbmf-train"] == "gtmbmf_ros.core.trainer:main"

@@ -12,9 +12,9 @@ from gtmbmf_ros.wire import (CAUSES, DropCounter, WireError, decode_status, deco
                              encode_status, encode_weights, load_schema, schema_names)
 
 DIMS = {"obs_dim": 3, "act_dim": 1}
-ALL = ["actor_weights", "clock", "command", "episode", "joint_states", "learner_progress",
-       "learner_status", "observation", "policy_status", "reward", "sim_reset", "sim_status",
-       "transition"]
+ALL = ["actor_weights", "clock", "command", "episode", "evaluation", "evaluator_status",
+       "joint_states", "learner_progress", "learner_status", "observation", "policy_status",
+       "reward", "sim_reset", "sim_status", "transition"]
 
 
 def need_msgs():

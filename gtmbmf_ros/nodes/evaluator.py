@@ -1,0 +1,175 @@
+"""``evaluator`` node: evaluates the learner's actor off the robot, on a simulated copy.
+
+Subscribes to ``actor_weights`` (what the policy acts with), ``transition`` (to count the
+robot's training transitions: each snapshot is stamped with how much robot time it took),
+``learner_progress`` and ``learner_status`` (the learner's counts, for the same stamps).
+Snapshots chosen by ``eval_period_s`` / ``eval_every_versions`` / ``eval_every_steps`` are
+evaluated in a worker thread with ``eval_episodes`` deterministic episodes (the trainer's
+reset seeds), so the executor keeps counting and answering while an evaluation runs. Each
+result is a line in the log, a row of ``<out_dir>/evals_offline.csv`` and an ``evaluation``
+message; ``evaluator_status`` says how far it is. The logic is ``core.evaluator``.
+"""
+from __future__ import annotations
+
+import threading
+
+from rclpy.node import Node
+
+from ..core.config import Config
+from ..core.evaluator import EvaluationRun, OfflineEvaluator, SnapshotTrigger
+from ..wire import DropCounter, WireError, encode_status, load_schema
+from .params import NodeParam, declare_config, declare_node_params
+from .runtime import run_node
+
+CONFIG_NAMES = ("env_id", "seed", "eval_episodes", "out_dir", "resume", "threads")
+EVALUATOR_PARAMS = (
+    NodeParam("eval_period_s", float, 10.0, "Evaluate the newest weights once this many "
+              "seconds (wall clock) passed since the last snapshot (0: off).", 0.0, 86400.0,
+              read_only=True),
+    NodeParam("eval_every_versions", int, 0, "Also evaluate once this many new "
+              "actor_weights versions arrived since the last snapshot (0: off).", 0,
+              1_000_000_000, read_only=True),
+    NodeParam("eval_every_steps", int, 0, "Also evaluate once the robot sent this many "
+              "training transitions since the last snapshot's weights arrived (0: off); "
+              "robot time, e.g. 100 = every 2 s at 50 Hz.", 0, 1_000_000_000,
+              read_only=True),
+    NodeParam("queue_size", int, 1, "Snapshots that may wait for evaluation; when full, the "
+              "oldest is dropped and counted (skipped). 1: always the newest weights (a live "
+              "monitor); more: every snapshot of the grid is evaluated, later if the CPU is "
+              "busy (a benchmark).", 1, 100_000, read_only=True),
+)
+
+
+class EvaluatorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("evaluator")
+        self.cfg = Config()
+        declare_config(self, self.cfg, CONFIG_NAMES)
+        self.p = declare_node_params(self, EVALUATOR_PARAMS)
+        tc = self.cfg.trainer
+        import torch
+        torch.set_num_threads(tc.threads)
+        try:
+            trigger = SnapshotTrigger(self.p["eval_period_s"], self.p["eval_every_versions"],
+                                      self.p["eval_every_steps"])
+        except ValueError as exc:
+            self.get_logger().fatal(f"refusing to start: {exc}")
+            raise SystemExit(f"evaluator: refusing to start: {exc}") from None
+        self.evaluator = OfflineEvaluator(tc.env_id, tc.seed, tc.eval_episodes)
+        env = self.evaluator.env
+        self.dims = {"obs_dim": env.observation_space.shape[0],
+                     "act_dim": env.action_space.shape[0]}
+        self.run = EvaluationRun(self.evaluator, trigger, tc.out_dir, self.p["queue_size"],
+                                 resume=tc.resume)
+        self.drops = DropCounter(lambda m: self.get_logger().warning(m))
+        self.s_w, self.s_tr, self.s_prog, self.s_eval = (
+            load_schema(n) for n in ("actor_weights", "transition", "learner_progress",
+                                     "evaluation"))
+        for s, cb in ((self.s_w, self.on_weights), (self.s_tr, self.on_transition),
+                      (self.s_prog, self.on_progress)):
+            self.create_subscription(s.msg_type(), s.topic, cb, s.qos_profile())
+        s = load_schema("learner_status")
+        self.create_subscription(s.msg_type(), s.topic, self.on_learner_status,
+                                 s.qos_profile())
+        self.pub_eval = self.create_publisher(self.s_eval.msg_type(), self.s_eval.topic,
+                                              self.s_eval.qos_profile())
+        s = load_schema("evaluator_status")
+        self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
+        self.create_timer(1.0, self.publish_status)
+        self.exit_code = None
+        self.stopping = threading.Event()
+        self.wake = threading.Event()
+        self.worker = threading.Thread(target=self.work, name="evaluate", daemon=True)
+        self.worker.start()
+        self.get_logger().info(
+            f"evaluator ready: {tc.env_id}, {tc.eval_episodes} episodes per evaluation, "
+            f"every {self.p['eval_period_s']:g} s / {self.p['eval_every_versions']} versions"
+            f" / {self.p['eval_every_steps']} robot steps (0: off), queue "
+            f"{self.p['queue_size']}, writing {self.run.log.path if self.run.log else '-'}")
+
+    # -- inputs (executor thread: decode, stamp, hand over) -------------------------------
+    def on_weights(self, msg) -> None:
+        try:
+            w = self.s_w.decode(msg)
+            for key in ("obs_dim", "act_dim", "hidden", "act_low", "act_high"):
+                if key not in w["meta"]:
+                    raise WireError("layout", f"missing meta {key!r}")
+        except WireError as exc:
+            self.drops.drop("actor_weights", exc)
+            return
+        if self.run.weights(w["version"], w["meta"], w["state"]):
+            self.wake.set()
+
+    def on_transition(self, msg) -> None:
+        try:
+            t = self.s_tr.decode(msg, self.dims)
+        except WireError as exc:
+            self.drops.drop("transition", exc)
+            return
+        if not t["eval"]:
+            self.run.robot_step()
+
+    def on_progress(self, msg) -> None:
+        try:
+            p = self.s_prog.decode(msg)
+        except WireError as exc:
+            self.drops.drop("learner_progress", exc)
+            return
+        self.run.learner_counts(env_steps=p["ingested"], episode=p["train_episodes"])
+
+    def on_learner_status(self, msg) -> None:
+        from ..wire import decode_status
+        from ..wire.status import as_number
+
+        values = decode_status(msg)
+        counts = {k: as_number(values[k]) for k in ("stage", "horizon") if k in values}
+        self.run.learner_counts(**{k: v for k, v in counts.items() if isinstance(v, int)})
+
+    # -- evaluation (worker thread) --------------------------------------------------------
+    def work(self) -> None:
+        while not self.stopping.is_set():
+            self.wake.wait(0.2)
+            self.wake.clear()
+            self.run.poll()
+            while not self.stopping.is_set():
+                try:
+                    result = self.run.evaluate_next()
+                except ValueError as exc:
+                    self.drops.drop("actor_weights", WireError("shape", str(exc)))
+                    continue
+                except Exception as exc:  # never die silently: report and stop
+                    self.get_logger().error(f"evaluation failed: {exc!r}")
+                    self.exit_code = 1
+                    return
+                if result is None:
+                    break
+                self.publish_result(result)
+
+    def publish_result(self, r) -> None:
+        s = r.snapshot
+        self.pub_eval.publish(self.s_eval.encode(
+            {"eval": r.index, "weights_version": s.version, "robot_steps": s.robot_steps,
+             "env_steps": s.env_steps, "episode": s.episode, "eval_return": r.mean,
+             "eval_std": r.std, "episodes": len(r.returns)}))
+        self.get_logger().info(
+            f"eval {r.index}: weights v{s.version} (robot {s.robot_steps} steps, learner "
+            f"{s.env_steps}, stage {s.stage}): {r.mean:8.1f} +- {r.std:.1f} over "
+            f"{len(r.returns)} episodes in {r.eval_s:.2f} s, {self.run.pending()} waiting")
+
+    def publish_status(self) -> None:
+        values = {**self.run.status(), **self.drops.as_dict()}
+        self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
+
+    def close(self) -> None:
+        self.stopping.set()
+        self.wake.set()
+        self.worker.join(timeout=30)
+        self.evaluator.close()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(EvaluatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
