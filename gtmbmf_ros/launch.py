@@ -1,7 +1,8 @@
 """Plain-Python launcher: the sim, policy and learner nodes as separate processes.
 
     python -m gtmbmf_ros.launch [--params-file config/pendulum.yaml] [record:=true]
-                                [--pairs N | pairs:=N] [--set total_steps=4000 ...]
+                                [--pairs N | pairs:=N] [evaluator:=true]
+                                [--set total_steps=4000 ...]
                                 [--out runs/ros_pendulum] [--dry-run]
 
 ros2 launch has no wheels on pip-only machines, so this does what ``launch/train.launch.py``
@@ -88,8 +89,12 @@ def pair_seeds(doc: dict, overrides: dict, index: int) -> dict[str, dict]:
 
 
 def plan_graph(params_file: Path, overrides: dict, pairs: int = 1, record: bool = False,
-               record_dir: Path | None = None) -> list[tuple[str, list[str]]]:
-    """(label, command) of every process of one run, in start order (recorders first)."""
+               record_dir: Path | None = None,
+               evaluator: bool = False) -> list[tuple[str, list[str]]]:
+    """(label, command) of every process of one run, in start order (recorders first).
+
+    ``evaluator``: also the off-robot evaluator (nodes/evaluator.py), before the sims so it
+    counts the robot's transitions from the first; with N pairs it follows pair /env0."""
     doc = yaml.safe_load(Path(params_file).read_text()) or {}
     namespaces = pair_namespaces(pairs)
     overrides = dict(overrides)
@@ -107,6 +112,12 @@ def plan_graph(params_file: Path, overrides: dict, pairs: int = 1, record: bool 
     if pairs > 1:
         learner["sources"] = namespaces
     out.append(("learner", node_command("learner", params_file, learner)))
+    if evaluator:
+        ns = namespaces[0]
+        values = {**(node_block(doc, "evaluator") if ns else {}), **overrides}
+        extra = ["-r", "learner_status:=/learner_status"] if ns else []
+        out.append((f"evaluator{ns}", node_command("evaluator", params_file, values, ns,
+                                                   extra)))
     for i, ns in enumerate(namespaces):
         seeds = pair_seeds(doc, overrides, i) if ns else {"sim": {}, "policy": {}}
         for node in ("policy", "sim"):
@@ -179,14 +190,17 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                     help="print the node commands (one per line) and exit, e.g. to run the "
                     "pairs on other hosts")
     ap.add_argument("launch_args", nargs="*", metavar="NAME:=VALUE",
-                    help="launch arguments as in ros2 launch: record:=true pairs:=4")
+                    help="launch arguments as in ros2 launch: record:=true pairs:=4 "
+                    "evaluator:=true (the off-robot evaluator node, docs/realtime.md)")
     args = ap.parse_args(argv)
-    args.record = False
+    args.record = args.evaluator = False
     pairs = None
     for item in args.launch_args:
         name, sep, value = item.partition(":=")
         if sep and name == "record":
             args.record = _truthy(value)
+        elif sep and name == "evaluator":
+            args.evaluator = _truthy(value)
         elif sep and name == "pairs":
             try:
                 pairs = int(value)
@@ -194,7 +208,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
                 ap.error(f"pairs:= expects an integer, got {value!r}")
         else:
             ap.error(f"unknown launch argument {item!r} "
-                     "(known: record:=true|false, pairs:=N)")
+                     "(known: record:=true|false, pairs:=N, evaluator:=true|false)")
     if pairs is not None and args.pairs is not None and pairs != args.pairs:
         ap.error(f"--pairs {args.pairs} and pairs:={pairs} disagree")
     args.pairs = pairs if pairs is not None else (args.pairs or 1)
@@ -217,7 +231,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or overrides.get("out_dir") or shared.get("out_dir", "runs/ros"))
     overrides["out_dir"] = str(out)
     plan = plan_graph(params_file, overrides, args.pairs, args.record,
-                      Path(args.record_dir) if args.record_dir else out / "bags")
+                      Path(args.record_dir) if args.record_dir else out / "bags",
+                      args.evaluator)
     if args.dry_run:
         for name, cmd in plan:
             print(f"# {name}\n{shlex.join(cmd)}")

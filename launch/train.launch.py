@@ -1,4 +1,5 @@
 """ros2 launch gtmbmf_ros train.launch.py [params_file:=...] [record:=true] [pairs:=N]
+                                          [evaluator:=true]
 
 The ROS 2 launch equivalent of ``python -m gtmbmf_ros.launch`` (which pip-only machines use,
 since ros2 launch has no wheels): learner, policy and sim with one params file, and the bag
@@ -30,6 +31,7 @@ def _nodes(context):
     params = LaunchConfiguration("params_file").perform(context)
     record = _truthy(LaunchConfiguration("record").perform(context))
     pairs = int(LaunchConfiguration("pairs").perform(context))
+    evaluator = _truthy(LaunchConfiguration("evaluator").perform(context))
     namespaces = pair_namespaces(pairs)
     doc = yaml.safe_load(Path(params).read_text()) or {}
     common = {"wait_for_recorder": True} if record else {}
@@ -49,6 +51,10 @@ def _nodes(context):
                 if ns else []
             actions.append(node("recorder", ns, {"record_dir": bags}, remap))
     actions.append(node("learner", values={"sources": namespaces} if pairs > 1 else {}))
+    if evaluator:     # off-robot evaluation (docs/realtime.md); with N pairs it follows /env0
+        ns = namespaces[0]
+        actions.append(node("evaluator", ns, node_block(doc, "evaluator") if ns else {},
+                            [("learner_status", "/learner_status")] if ns else []))
     for i, ns in enumerate(namespaces):
         seeds = pair_seeds(doc, {}, i) if ns else {"sim": {}, "policy": {}}
         # a `/sim:` block matches only the node /sim: pass it to /env<i>/sim explicitly
@@ -72,5 +78,8 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("pairs", default_value="1",
                               description="sim+policy pairs: 1 = the root namespace, N >= 2 "
                               "= /env0 .. /env<N-1> feeding one learner"),
+        DeclareLaunchArgument("evaluator", default_value="false",
+                              description="also start the off-robot evaluator node "
+                              "(evaluations on a simulated copy, no robot time)"),
         OpaqueFunction(function=_nodes),
     ])

@@ -236,3 +236,20 @@ def test_node_refuses_a_config_that_never_evaluates(ros_env, tmp_path):
     assert node.wait(60) != 0
     out = ros_env.output(node)
     assert "nothing would ever be evaluated" in out and "Traceback" not in out, out
+
+
+def test_launcher_starts_the_evaluator_before_the_sims():
+    from pathlib import Path
+
+    from gtmbmf_ros import launch
+
+    params = Path(__file__).resolve().parents[1] / "config" / "pendulum.yaml"
+    assert launch.parse_args(["evaluator:=true"]).evaluator is True
+    assert launch.parse_args([]).evaluator is False
+    labels = [n for n, _ in launch.plan_graph(params, {}, 1, evaluator=True)]
+    assert labels == ["learner", "evaluator", "policy", "sim"]
+    plan = dict(launch.plan_graph(params, {}, 2, evaluator=True))
+    cmd = plan["evaluator/env0"]
+    assert cmd[cmd.index("-m") + 1] == "gtmbmf_ros.nodes.evaluator"
+    assert "__ns:=/env0" in cmd and "learner_status:=/learner_status" in cmd
+    assert "evaluator" not in dict(launch.plan_graph(params, {}, 1))

@@ -184,12 +184,13 @@ def test_ros_launch_file_pairs(monkeypatch):
     ld = mod["generate_launch_description"]()
     entities = ld.args[0]
     assert {e.args[0] for e in entities if type(e).__name__ == "DeclareLaunchArgument"} == \
-        {"params_file", "record", "pairs"}
+        {"params_file", "record", "pairs", "evaluator"}
     opaque = next(e for e in entities if type(e).__name__ == "OpaqueFunction")
     params = str(ROOT / "config" / "pendulum.yaml")
 
-    def nodes(pairs, record):
-        ctx = {"params_file": params, "record": record, "pairs": str(pairs)}
+    def nodes(pairs, record, evaluator="false"):
+        ctx = {"params_file": params, "record": record, "pairs": str(pairs),
+               "evaluator": evaluator}
         return [(n.kw["executable"], n.kw["namespace"], n.kw["parameters"],
                  n.kw["remappings"]) for n in opaque.kw["function"](ctx)]
 
@@ -197,6 +198,10 @@ def test_ros_launch_file_pairs(monkeypatch):
     assert [(e, ns) for e, ns, _, _ in one] == [("learner", None), ("policy", None),
                                                 ("sim", None)]
     assert all(p == [params] and r == [] for _, _, p, r in one)
+    assert [(e, ns) for e, ns, _, _ in nodes(1, "false", "true")] == [
+        ("learner", None), ("evaluator", None), ("policy", None), ("sim", None)]
+    assert [(e, ns, r) for e, ns, _, r in nodes(2, "false", "true")][1] == \
+        ("evaluator", "/env0", [("learner_status", "/learner_status")])
     three = nodes(3, "true")
     assert [(e, ns) for e, ns, _, _ in three] == [
         ("recorder", "/env0"), ("recorder", "/env1"), ("recorder", "/env2"), ("learner", None),
