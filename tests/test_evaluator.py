@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -253,3 +254,39 @@ def test_launcher_starts_the_evaluator_before_the_sims():
     assert cmd[cmd.index("-m") + 1] == "gtmbmf_ros.nodes.evaluator"
     assert "__ns:=/env0" in cmd and "learner_status:=/learner_status" in cmd
     assert "evaluator" not in dict(launch.plan_graph(params, {}, 1))
+
+
+@pytest.mark.ros
+def test_realtime_sim_waits_for_the_recorder(ros_env, tmp_path):
+    """The real-time bench starts the robot only once learner, evaluator and its probe
+    listen (wait_for_recorder), so every transition is counted from seq 0."""
+    import yaml
+    from probe import Probe
+
+    # node-only settings in the node's own block: a -p would lose to pendulum.yaml's /sim
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump({
+        "/**": {"ros__parameters": {"out_dir": str(tmp_path), "eval_every": 0,
+                                    "total_steps": 100}},
+        "/sim": {"ros__parameters": {"lockstep": False, "control_rate": 50.0,
+                                     "wait_for_recorder": True}}}))
+    sim = ros_env.spawn_node("gtmbmf_ros.nodes.sim", ["--ros-args", "--params-file", params])
+    watcher = Probe(ros_env.domain_id, name="watcher")
+    recorder = None
+    try:
+        watcher.listen("transition", {"obs_dim": 3, "act_dim": 1})
+        watcher.listen("sim_status", status=True)
+        watcher.wait_for(lambda: watcher.messages("sim_status"), 60, "sim_status")
+        time.sleep(1.0)
+        assert watcher.messages("transition") == []
+        assert watcher.messages("sim_status")[-1]["sim_steps"] == "0"
+        recorder = Probe(ros_env.domain_id, name="recorder")
+        recorder.hold_sim()
+        got = watcher.wait_for(lambda: len(watcher.messages("transition")) >= 20 and
+                               watcher.messages("transition"), 60, "transitions")
+        assert got[0]["seq"] == 0
+    finally:
+        watcher.close()
+        if recorder is not None:
+            recorder.close()
+    assert sim.poll() is None, ros_env.all_output()

@@ -242,8 +242,12 @@ class SimNode(Node):
         self.step(cmd["action"])
 
     def realtime_tick(self) -> None:
-        if self.episode is not None:
-            self.step(self.latest_action)
+        if self.episode is None:
+            return
+        if self.pending:      # held back (wait_for_recorder): the robot starts once it listens
+            self.offer()
+            return
+        self.step(self.latest_action)
 
     def on_reset(self, request, response):
         if self.episode is None:
