@@ -290,3 +290,21 @@ def test_realtime_sim_waits_for_the_recorder(ros_env, tmp_path):
         if recorder is not None:
             recorder.close()
     assert sim.poll() is None, ros_env.all_output()
+
+
+def test_realtime_config_is_the_shipped_one_with_real_time_choices():
+    """config/pendulum_realtime.yaml repeats config/pendulum.yaml's settings: a drift between
+    them would make the real-time results describe another configuration."""
+    from pathlib import Path
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    rt = load_config(root / "config" / "pendulum_realtime.yaml").flat()
+    shipped = load_config(root / "config" / "pendulum.yaml").flat()
+    assert {k: v for k, v in rt.items() if shipped[k] != v} == {
+        "eval_every": 0, "eval_episodes": 10, "out_dir": "runs/pendulum_realtime"}
+    doc = yaml.safe_load((root / "config" / "pendulum_realtime.yaml").read_text())
+    assert doc["/sim"]["ros__parameters"] == {"lockstep": False, "control_rate": 50.0}
+    ev = doc["/evaluator"]["ros__parameters"]
+    SnapshotTrigger(ev["eval_period_s"], 0, ev["eval_every_steps"])     # a valid trigger

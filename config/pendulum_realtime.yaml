@@ -1,0 +1,32 @@
+# GT-Mb-Mf on a real-time robot (pendulum at 50 Hz): the shipped pendulum settings (only what
+# differs from the defaults, as config/pendulum.yaml) plus the real-time choices of
+# docs/realtime.md: no evaluation episodes on the robot (eval_every 0: they would take most of
+# its time), the evaluator node scores the actor on a simulated copy instead.
+#   python -m gtmbmf_ros.launch --params-file config/pendulum_realtime.yaml evaluator:=true
+/**:
+  ros__parameters:
+    # --- the shipped pendulum config (config/pendulum.yaml) ---
+    actor_lr: 0.001
+    random_steps: 400
+    updates_per_step: 4
+    num_samples: 128
+    plan_sampling: mixed
+    plan_batch: 64
+    pretrain_episodes: 2
+    horizon: 10
+    reduce_every: 1
+    total_steps: 4000           # training transitions = 80 robot-seconds at 50 Hz
+    # --- real time ---
+    eval_every: 0               # no evaluation episodes on the robot
+    eval_episodes: 10           # the evaluator's episodes per evaluation (no robot time)
+    out_dir: runs/pendulum_realtime
+
+/sim:
+  ros__parameters:
+    lockstep: false             # the robot does not wait for the learner
+    control_rate: 50.0          # Hz, zero-order hold between commands
+/evaluator:
+  ros__parameters:
+    eval_period_s: 0.0          # robot time, not wall time, decides
+    eval_every_steps: 250       # every 5 robot-seconds at 50 Hz
+    queue_size: 1               # always the newest weights; never lags behind
