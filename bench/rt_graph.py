@@ -23,7 +23,6 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(REPO / "tests")]
 REALTIME_PARAMS = REPO / "config" / "pendulum_realtime.yaml"
-DIMS = {"obs_dim": 3, "act_dim": 1}
 
 
 def ensure_netns(script: str) -> None:
@@ -65,8 +64,7 @@ class RealtimeGraph:
 
     NODES = ("learner", "policy", "evaluator", "sim")
 
-    def __init__(self, params: Path, log_dir: Path, evaluator_nice: int = 10,
-                 record_streams: bool = False) -> None:
+    def __init__(self, params: Path, log_dir: Path, evaluator_nice: int = 10) -> None:
         from probe import Probe
         from rosnet import RosNet
 
@@ -78,9 +76,27 @@ class RealtimeGraph:
         for name in ("learner_status", "sim_status", "policy_status", "evaluator_status"):
             self.probe.listen(name, status=True)
         self.probe.listen("evaluation", {})
-        if record_streams:      # decoded, for seq-gap checks
-            for name in ("observation", "transition", "command"):
-                self.probe.listen(name, DIMS)
+        self.seqs: dict[str, list[int]] = {}
+        self.counts: dict[str, int] = {}
+
+    def _stream_listeners(self) -> None:
+        """The sim's streams as seq numbers (for gap checks) or counts only: a long run
+        keeps no messages. They are the subscriptions that release the sim (the probe is its
+        recorder), so they are made only in start()."""
+        from gtmbmf_ros.wire import load_schema
+
+        for name in ("observation", "transition", "command", "reward", "episode",
+                     "joint_states"):
+            s = load_schema(name)
+            seq = name in ("observation", "transition", "command")
+            self.seqs[name], self.counts[name] = [], 0
+
+            def cb(msg, name=name, s=s, seq=seq):
+                self.counts[name] += 1
+                if seq:
+                    self.seqs[name].append(int(msg.data[0]))   # seq is segment 0
+            self.probe.node.create_subscription(s.msg_type(), s.topic, cb, s.qos_profile())
+            self.probe.subscribed.add(s.topic)
 
     def __enter__(self) -> "RealtimeGraph":
         return self
@@ -117,7 +133,8 @@ class RealtimeGraph:
         time.sleep(1.0)          # its endpoints match the learner's and evaluator's meanwhile
         if p.messages("sim_status")[-1].get("sim_steps") != "0":
             raise RuntimeError("the sim moved before the recorder subscribed")
-        p.hold_sim()             # now the robot starts
+        self._stream_listeners()
+        p.hold_sim()             # subscribed to all it publishes: now the robot starts
         self.t0 = time.monotonic()
 
     def _subscribed(self, topic: str, nodes: set[str]) -> bool:
