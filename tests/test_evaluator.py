@@ -308,3 +308,26 @@ def test_realtime_config_is_the_shipped_one_with_real_time_choices():
     assert doc["/sim"]["ros__parameters"] == {"lockstep": False, "control_rate": 50.0}
     ev = doc["/evaluator"]["ros__parameters"]
     SnapshotTrigger(ev["eval_period_s"], 0, ev["eval_every_steps"])     # a valid trigger
+
+
+def test_bench_crossings_first_and_sustained():
+    """bench/realtime.py and bench/wallclock.py read their targets with this rule."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import realtime
+    import wallclock
+
+    def rows(*returns):
+        return [{"robot_steps": 100 * i, "eval_return": r} for i, r in enumerate(returns)]
+    for crossings in (realtime.crossings, wallclock.crossings):
+        first, sustained = crossings(rows(-900, -150, -250, -199, -120))
+        assert (first["robot_steps"], sustained["robot_steps"]) == (100, 300)
+        first, sustained = crossings(rows(-900, -150, -201))
+        assert first["robot_steps"] == 100 and sustained is None
+        assert crossings(rows(-900, -300)) == (None, None)
+        assert crossings(rows(-200))[1]["robot_steps"] == 0       # >= -200 counts
+    assert realtime.median([3.0, None, 1.0]) == 3.0 and realtime.median([None, 2.0]) is None
+    assert wallclock.stats([4.0, None, 2.0, 1.0]) == {"median": 3.0, "min": 1.0, "max": None,
+                                                     "never": 1, "n": 4}
