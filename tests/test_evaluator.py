@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
 
 import numpy as np
@@ -226,8 +228,8 @@ def test_node_evaluates_published_weights(ros_env, tmp_path):
         assert node.poll() is None, ros_env.all_output()
     finally:
         probe.close()
-    ros_env.close()
-    assert node.returncode == 0, ros_env.all_output()
+    os.killpg(node.pid, signal.SIGINT)       # what Ctrl-C in a launcher does
+    assert node.wait(60) == 0, ros_env.all_output()
 
 
 @pytest.mark.ros
