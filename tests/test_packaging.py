@@ -119,7 +119,7 @@ def test_setup_py_metadata():
     kw = _setup_call()
     scripts = ast.literal_eval(kw["entry_points"])["console_scripts"]
     names = {s.split("=")[0].strip(): s.split("=")[1].strip() for s in scripts}
-    for exe in ("sim", "policy", "learner", "recorder"):
+    for exe in ("sim", "policy", "learner", "recorder", "evaluator"):
         assert names[exe] == f"gtmbmf_ros.nodes.{exe}:main"
     assert names["gtmbmf-launch"] == "gtmbmf_ros.launch:main"
     assert names["gtmbmf-train"] == "gtmbmf_ros.core.trainer:main"
@@ -476,7 +476,7 @@ def test_ros_launch_file_pairs(monkeypatch, tmp_path):
     ld = mod["generate_launch_description"]()
     entities = ld.args[0]
     assert {e.args[0] for e in entities if type(e).__name__ == "DeclareLaunchArgument"} == \
-        {"params_file", "record", "pairs"}
+        {"params_file", "record", "pairs", "evaluator"}
     opaque = next(e for e in entities if type(e).__name__ == "OpaqueFunction")
     # a params file with node blocks (the shipped ones have none that differ from defaults)
     doc = yaml.safe_load((ROOT / "config" / "pendulum.yaml").read_text())
@@ -485,8 +485,9 @@ def test_ros_launch_file_pairs(monkeypatch, tmp_path):
     params = str(tmp_path / "params.yaml")
     Path(params).write_text(yaml.safe_dump(doc))
 
-    def nodes(pairs, record):
-        ctx = {"params_file": params, "record": record, "pairs": str(pairs)}
+    def nodes(pairs, record, evaluator="false"):
+        ctx = {"params_file": params, "record": record, "pairs": str(pairs),
+               "evaluator": evaluator}
         return [(n.kw["executable"], n.kw["namespace"], n.kw["parameters"],
                  n.kw["remappings"]) for n in opaque.kw["function"](ctx)]
 
@@ -494,6 +495,10 @@ def test_ros_launch_file_pairs(monkeypatch, tmp_path):
     assert [(e, ns) for e, ns, _, _ in one] == [("learner", None), ("policy", None),
                                                 ("sim", None)]
     assert all(p == [params] and r == [] for _, _, p, r in one)
+    assert [(e, ns) for e, ns, _, _ in nodes(1, "false", "true")] == [
+        ("learner", None), ("evaluator", None), ("policy", None), ("sim", None)]
+    assert [(e, ns, r) for e, ns, _, r in nodes(2, "false", "true")][1] == \
+        ("evaluator", "/env0", [("learner_status", "/learner_status")])
     three = nodes(3, "true")
     assert [(e, ns) for e, ns, _, _ in three] == [
         ("recorder", "/env0"), ("recorder", "/env1"), ("recorder", "/env2"), ("learner", None),

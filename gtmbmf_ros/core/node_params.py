@@ -115,6 +115,26 @@ RECORDER_PARAMS = (
 )
 
 
+_evaluator = partial(_spec, "evaluator")
+EVALUATOR_CONFIG = ("env_id", "seed", "eval_episodes", "out_dir", "resume", "threads")
+EVALUATOR_PARAMS = (
+    _evaluator("eval_period_s", float, 10.0, "Evaluate the newest weights once this many "
+               "seconds (wall clock) passed since the last snapshot (0: off).", 0.0, 86400.0,
+               read_only=True),
+    _evaluator("eval_every_versions", int, 0, "Also evaluate once this many new "
+               "actor_weights versions arrived since the last snapshot (0: off).", 0,
+               1_000_000_000, read_only=True),
+    _evaluator("eval_every_steps", int, 0, "Also evaluate once the robot sent this many "
+               "training transitions since the last snapshot's weights arrived (0: off); "
+               "robot time, e.g. 100 = every 2 s at 50 Hz.", 0, 1_000_000_000,
+               read_only=True),
+    _evaluator("queue_size", int, 1, "Snapshots that may wait for evaluation; when full, the "
+               "oldest is dropped and counted (skipped). 1: always the newest weights (a live "
+               "monitor); more: every snapshot of the grid is evaluated, later if the CPU is "
+               "busy (a benchmark).", 1, 100_000, read_only=True),
+)
+
+
 @dataclass(frozen=True)
 class NodeSpec:
     """One node: the config fields it declares (None: all) and its node-only parameters."""
@@ -138,6 +158,7 @@ NODES: dict[str, NodeSpec] = {
     "policy": NodeSpec("policy", POLICY_CONFIG, POLICY_PARAMS),
     "sim": NodeSpec("sim", SIM_CONFIG, SIM_PARAMS),
     "recorder": NodeSpec("recorder", (), RECORDER_PARAMS),
+    "evaluator": NodeSpec("evaluator", EVALUATOR_CONFIG, EVALUATOR_PARAMS),
 }
 
 
