@@ -16,7 +16,9 @@ called the way that revision's Agent.plan called it); every other variant runs t
 code. In the same run: the one-thread float32 matmul peak (256x256x256) and each variant's
 planner GFLOP/s (the FLOPs of its rollouts and terminal values over the CPU time of its
 planner calls). ``--labels N``: on N imitation plans (H 10 down to 1) of the new config, how
-often precision=fast picks the same label as precision=exact.
+often precision=fast picks the same label as precision=exact. ``--compile``: torch.compile of
+the model step (inductor, needs a C++ compiler): compile time and per-step cost next to the
+eager step and precision=fast's feature-major step, 8,192 rows (B 64 x K 128).
 """
 from __future__ import annotations
 
@@ -153,6 +155,37 @@ def matmul_peak(n: int = 256, reps: int = 200) -> float:
     return 2 * n ** 3 / best / 1e9
 
 
+def compile_check(state: dict, cfg: Config, reps: int = 20) -> None:
+    """torch.compile of WorldModel.step against the eager and the feature-major step."""
+    env = make_env(cfg.trainer.env_id, seed=0)
+    agent = Agent(*env_spaces(env), cfg, seed=0)
+    agent.load_state_dict(copy.deepcopy(state))
+    model = agent.model.requires_grad_(False)
+    n = 64 * 128
+    s, a = torch.randn(n, 3), torch.rand(n, 1) * 4 - 2
+    x = torch.cat([s, a], 1).t().contiguous()
+    fm = model.feature_major()
+    hidden = fm.hidden_buffer(1024, x)
+    with torch.no_grad():
+        t0, c0 = time.perf_counter(), time.process_time()
+        compiled = torch.compile(model.step)
+        compiled(s, a)
+        print(f"torch.compile of the model step: {time.perf_counter() - t0:.0f} s wall, "
+              f"{time.process_time() - c0:.1f} s CPU in this process (plus compiler "
+              f"subprocesses)", flush=True)
+        steps = {"eager step": lambda: model.step(s, a), "compiled step": lambda: compiled(s, a),
+                 "fast (feature-major, 1,024-row chunks)":
+                     lambda: [fm(x[:, i:i + 1024], hidden) for i in range(0, n, 1024)]}
+        cost = {k: [] for k in steps}
+        for _ in range(reps):
+            for k, f in steps.items():
+                c0 = time.thread_time()
+                f()
+                cost[k].append(time.thread_time() - c0)
+    print("model step on 8,192 rows, CPU ms (median): " + ", ".join(
+        f"{k} {statistics.median(v) * 1e3:.2f}" for k, v in cost.items()))
+
+
 def pretrained_state(cfg: Config) -> dict:
     """The agent after the config's stage 1 (random steps, then DDPG), as the trainer runs it."""
     env = make_env(cfg.trainer.env_id, seed=0)
@@ -182,7 +215,9 @@ def label_agreement(cfg: Config, state: dict, plans: int) -> None:
     for i in range(plans):
         h = 10 - i * 10 // plans
         states = agent.buffer.sample(cfg.planner.plan_batch, rng).obs
-        st = PlannerSettings.from_config(cfg, h, agent.low, agent.high)
+        st = PlannerSettings(**{**vars(PlannerSettings.from_config(cfg, h, agent.low,
+                                                                    agent.high)),
+                                "precision": "exact"})
         g = agent.gen.get_state()
         exact = plan(states, st, agent.model, agent.actor, agent.actor_t, agent.critic_t,
                      agent.gen)
@@ -203,6 +238,7 @@ def main() -> None:
     ap.add_argument("--horizons", default="10,7,4,1")
     ap.add_argument("--baseline-rev", default="c842707")
     ap.add_argument("--labels", type=int, default=0, help="plans for the label check")
+    ap.add_argument("--compile", action="store_true", help="also time torch.compile")
     args = ap.parse_args()
     torch.set_num_threads(1)
     horizons = [int(h) for h in args.horizons.split(",")]
@@ -213,6 +249,8 @@ def main() -> None:
     if args.labels:
         label_agreement(load_config(CONFIG, VARIANTS["new: plan_every 4 + fast"]), state,
                         args.labels)
+    if args.compile:
+        compile_check(state, base)
     old = old_planner(args.baseline_rev)
     runs = [Run(name, load_config(CONFIG, over), state, old if name == BASELINE else None)
             for name, over in VARIANTS.items()]

@@ -315,3 +315,13 @@ def test_plan_every_shares_labels_within_an_env_step(plan_every, plans_per_step,
     for i, (states, labels) in enumerate(fitted[:4]):             # one env step's updates
         first = fitted[i - i % plan_every]
         assert states is first[0] and labels is first[1]
+
+
+@pytest.mark.parametrize("twin", [False, True])
+def test_feature_major_value_is_the_same_function(twin):
+    torch.manual_seed(0)
+    actor, critic = Actor(OBS, ACT, [16, 8], LOW, HIGH), Critic(OBS, ACT, [16, 8], twin=twin)
+    s = torch.randn(50, OBS)
+    v = StateValue(actor, critic)
+    with torch.no_grad():
+        assert torch.allclose(v.feature_major()(s.t().contiguous()), v(s), rtol=1e-5, atol=1e-6)

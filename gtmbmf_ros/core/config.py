@@ -103,8 +103,9 @@ class PlannerConfig:
     plan_precision: str = knob("exact", "exact: the planner's reference float32 arithmetic, "
                                "reproducible to the bit; fast: the same scores up to float "
                                "rounding from a model rollout with the normalisers folded "
-                               "into the weights, about 2.5x cheaper (labels can differ only "
-                               "between sequences tied to ~1e-6).", choices=PLAN_PRECISION)
+                               "into the weights (the rollout about 2.5x cheaper, the terminal "
+                               "value unchanged; labels can differ only between sequences "
+                               "whose scores tie to ~1e-6).", choices=PLAN_PRECISION)
 
 
 @dataclass

@@ -70,6 +70,11 @@ class StateValue:
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic.value(obs, self.actor(obs))
 
+    @torch.no_grad()
+    def feature_major(self) -> "FeatureMajorValue":
+        """The same V on feature-major states [S, N], up to float rounding."""
+        return FeatureMajorValue(self)
+
 
 class Normalizer(nn.Module):
     """Fixed affine (x - mean) / std, refreshed from replay-buffer statistics.
@@ -246,3 +251,48 @@ class FeatureMajorStep:
                     y = y.relu_()
             outs.append(y)
         return outs
+
+
+class FeatureMajorMLP:
+    """An ``mlp`` (Linear, ReLU, ..., Linear) on feature-major inputs [in, N] -> [out, N].
+
+    W [out, in] @ X [in, N] keeps N contiguous, which the thin first and last layers of the
+    actor and critic run fastest with; hidden layers write into buffers reused across calls
+    of the same width and activate in place. Inference only.
+    """
+
+    def __init__(self, net: nn.Sequential) -> None:
+        mods = list(net)
+        if not all(isinstance(m, nn.Linear) for m in mods[::2]) or \
+                not all(isinstance(m, nn.ReLU) for m in mods[1::2]):
+            raise TypeError("FeatureMajorMLP expects Linear, ReLU, ..., Linear")
+        self.layers = [(m.weight, m.bias.unsqueeze(1)) for m in mods[::2]]
+        self.buffers: dict[int, torch.Tensor] = {}
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        for i, (w, b) in enumerate(self.layers[:-1]):
+            buf = self.buffers.get(i)
+            if buf is None or buf.shape[1] != x.shape[1] or buf.device != x.device:
+                buf = self.buffers[i] = torch.empty(w.shape[0], x.shape[1], dtype=x.dtype,
+                                                    device=x.device)
+            x = torch.addmm(b, w, x, out=buf).relu_()
+        w, b = self.layers[-1]
+        return torch.addmm(b, w, x)
+
+
+class FeatureMajorValue:
+    """:class:`StateValue` on feature-major states [S, N] -> [N] (see FeatureMajorMLP)."""
+
+    def __init__(self, value: StateValue) -> None:
+        actor, critic = value.actor, value.critic
+        self.actor = FeatureMajorMLP(actor.net)
+        self.scale, self.bias = actor.scale.unsqueeze(1), actor.bias.unsqueeze(1)
+        self.critics = [FeatureMajorMLP(n) for n in (critic.net, critic.net2) if n is not None]
+
+    def __call__(self, obs_t: torch.Tensor) -> torch.Tensor:
+        act_t = self.actor(obs_t).tanh_().mul_(self.scale).add_(self.bias)
+        x = torch.cat([obs_t, act_t], 0)
+        q = self.critics[0](x)[0]
+        for critic in self.critics[1:]:
+            q = torch.minimum(q, critic(x)[0])
+        return q

@@ -6,8 +6,8 @@ in one chain of tensor ops (the only Python loop runs over the H time steps):
     score = sum_{t<H} gamma^t r_hat(s_t, a_t) + gamma^H Q'(s_H, mu'(s_H))
 
 and returns the first action of the best sequence for each start state. The rollout and the
-terminal value come from ``rollout.imagined_return`` (shared with the MVE target); this module
-only samples sequences and picks the best. Every tensor it creates lives on the device of the
+terminal value come from ``rollout.imagine`` (shared with the MVE target); this module only
+samples sequences and picks the best. Every tensor it creates lives on the device of the
 start states.
 """
 from __future__ import annotations

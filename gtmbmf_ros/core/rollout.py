@@ -19,7 +19,7 @@ from typing import Callable, NamedTuple
 
 import torch
 
-from .networks import WorldModel
+from .networks import StateValue, WorldModel
 
 Policy = Callable[[torch.Tensor], torch.Tensor]
 ROWS = 1024
@@ -76,13 +76,14 @@ def imagine(model: WorldModel, obs: torch.Tensor, gamma: float, horizon: int, *,
 
 @torch.no_grad()
 def imagine_fast(model: WorldModel, obs: torch.Tensor, gamma: float, horizon: int,
-                 actions: torch.Tensor, value: Policy | None = None,
+                 actions: torch.Tensor, value: StateValue | None = None,
                  rows: int = ROWS) -> Rollout:
     """:func:`imagine` for open-loop ``actions`` [N, H, A] through the feature-major folded
-    model (``WorldModel.feature_major``): the same rollout up to float rounding, for the
-    planner's fast precision."""
+    model and value (``WorldModel.feature_major``, ``StateValue.feature_major``): the same
+    rollout up to float rounding, for the planner's fast precision."""
     n, s_dim = obs.shape
     step = model.feature_major()
+    value_t = value.feature_major() if value is not None else None
     acts = actions.permute(1, 2, 0).contiguous()             # [H, A, N]
     obs_t = obs.t()
     kw = {"dtype": obs.dtype, "device": obs.device}
@@ -107,7 +108,7 @@ def imagine_fast(model: WorldModel, obs: torch.Tensor, gamma: float, horizon: in
                 ret.add_(r[0], alpha=gamma ** t)
         reward[rs], alive_out[rs], last[rs] = ret, al, xc[:s_dim].t()
         if values is not None:
-            values[rs] = value(last[rs])
+            values[rs] = value_t(xc[:s_dim])
     return Rollout(reward, last, alive_out, values)
 
 
