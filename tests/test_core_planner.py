@@ -325,3 +325,56 @@ def test_feature_major_value_is_the_same_function(twin):
     v = StateValue(actor, critic)
     with torch.no_grad():
         assert torch.allclose(v.feature_major()(s.t().contiguous()), v(s), rtol=1e-5, atol=1e-6)
+
+
+def test_label_pool_is_a_ring_of_the_newest_labels_and_round_trips():
+    from gtmbmf_ros.core.labels import LabelPool
+    pool = LabelPool(5, 2, 1)
+    for i in range(3):                                   # 9 rows into 5 slots
+        pool.add(torch.full((3, 2), float(i)), torch.arange(3.0).unsqueeze(1) + 10 * i)
+    assert len(pool) == 5
+    assert sorted(pool.labels[:, 0].tolist()) == [11.0, 12.0, 20.0, 21.0, 22.0]
+    pool.add(torch.zeros(7, 2), torch.arange(100.0, 107.0).unsqueeze(1))   # more than fits
+    assert sorted(pool.labels[:, 0].tolist()) == [102.0, 103.0, 104.0, 105.0, 106.0]
+    s, lab = pool.sample(3, np.random.default_rng(0))
+    assert s.shape == (3, 2) and len(set(lab[:, 0].tolist())) == 3
+    other = LabelPool(5, 2, 1)
+    other.load_state_dict(pool.state_dict())
+    pool.add(torch.ones(2, 2), torch.ones(2, 1))
+    other.add(torch.ones(2, 2), torch.ones(2, 1))
+    assert torch.equal(pool.labels, other.labels) and pool.next == other.next
+
+
+def test_label_pool_gives_each_update_its_own_batch_and_is_checkpointed(monkeypatch):
+    from gtmbmf_ros.core.agent import Agent
+    from gtmbmf_ros.core.config import Config
+    cfg = Config()
+    cfg.model.actor_hidden = cfg.model.critic_hidden = [16]
+    cfg.model.model_hidden = [16]
+    cfg.learn.batch_size, cfg.learn.learning_starts, cfg.learn.updates_per_step = 32, 32, 4
+    cfg.planner.num_samples, cfg.planner.plan_batch = 8, 8
+    cfg.planner.plan_every, cfg.planner.label_pool = 4, 32
+
+    def make():
+        a = Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), cfg, 0)
+        rng = np.random.default_rng(0)
+        for _ in range(64):
+            o = rng.normal(size=3).astype(np.float32)
+            a.observe(o, np.zeros(1, np.float32), 0.0, o, False, False)
+        a.schedule.set(stage=2, horizon=2)
+        return a
+
+    agent, fitted = make(), []
+    step_fn = ddpg_module.imitation_step
+    monkeypatch.setattr(ddpg_module, "imitation_step",
+                        lambda actor, opt, s, lab: fitted.append(s) or step_fn(actor, opt, s, lab))
+    for _ in range(3):
+        agent.update()
+    assert len(agent.label_pool) == 24 and len(fitted) == 12     # 3 planner calls, 12 fits
+    assert not torch.equal(fitted[-1], fitted[-2])               # different draws
+    twin = make()
+    twin.load_state_dict(agent.state_dict())
+    agent.update()
+    twin.update()
+    assert torch.equal(agent.label_pool.states, twin.label_pool.states)
+    assert torch.equal(fitted[-1], fitted[-5])                   # the same draw after resume
