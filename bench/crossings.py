@@ -1,0 +1,61 @@
+"""First and sustained threshold crossings of finished runs (evals.csv), per run and median.
+
+    .venv/bin/python bench/crossings.py [--threshold -200] RUN_DIR [RUN_DIR ...]
+
+first: env steps of the first eval >= threshold. sustained: env steps after which every later
+eval of the run stays >= threshold (None if the last eval is below: not sustained within the
+run's budget). Runs are grouped by their directory name without the ``_s<seed>`` suffix;
+unfinished runs (no ``done.json``, the bench scripts' marker) are left out unless ``--partial``.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import steps_to  # noqa: E402
+from paper_bench import quantile  # noqa: E402
+
+from gtmbmf_ros.core.results import read_csv  # noqa: E402
+
+
+def sustained(evals: list[dict], threshold: float) -> int | None:
+    """Env steps of the first eval from which on every eval is >= threshold."""
+    at = None
+    for r in evals:
+        if float(r["eval_return"]) >= threshold:
+            at = int(r["env_steps"]) if at is None else at
+        else:
+            at = None
+    return at
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--threshold", type=float, default=-200.0)
+    ap.add_argument("--partial", action="store_true", help="include unfinished runs")
+    ap.add_argument("runs", nargs="+")
+    args = ap.parse_args()
+    groups: dict[str, list[tuple[str, int | None, int | None, int]]] = {}
+    for d in map(Path, args.runs):
+        evals = read_csv(d / "evals.csv") if (d / "evals.csv").exists() else []
+        if not evals or not (args.partial or (d / "done.json").exists()):
+            continue
+        name = re.sub(r"_s\d+$", "", d.name)
+        groups.setdefault(name, []).append((d.name, steps_to(evals, args.threshold),
+                                            sustained(evals, args.threshold),
+                                            int(evals[-1]["env_steps"])))
+    for name, rows in groups.items():
+        for run, first, sus, last in rows:
+            print(f"{run}: first {first}, sustained {sus} (evals up to {last} steps)")
+        inf = float("inf")
+        med = [quantile([inf if v is None else v for v in col], 0.5)
+               for col in ([r[1] for r in rows], [r[2] for r in rows])]
+        print(f"{name}: {len(rows)} runs, median first {med[0]:.0f}, median sustained "
+              f"{med[1]:.0f} (inf: not reached / not sustained by the run's last eval)")
+
+
+if __name__ == "__main__":
+    main()
