@@ -335,3 +335,44 @@ def test_progress_line_every_ten_seconds(tmp_path):
     assert "steps/s" in line and "ETA 6m" in line and "stage 2 (imitation)" in line
     assert "H 2" in line and "last eval" in line, line
     assert s.report() is None                       # not again before 10 s
+
+
+# -- decoupled updates (real-time sources) ----------------------------------------------------
+def test_decoupled_bookkeeping_at_arrival_updates_capped_at_one_per_transition(tmp_path):
+    t = [0.0]
+    cfg = load_config("config/pendulum.yaml", {**SMALL, "learning_starts": 20,
+                                               "pretrain_episodes": 1})
+    s = Session(cfg, SPACES, [""], out_dir=tmp_path, log=Lines(), clock=lambda: t[0],
+                lockstep=False, weights_every=1000, weights_period_s=1.0)
+    st = Stream()
+    dues = feed(s, "", st.rows(30) + st.rows(30))
+    a = s.agent
+    # the episodes are booked (and the schedule moved) on arrival; no update has run yet
+    assert len(read_csv(tmp_path / "episodes.csv")) == 2 and a.updates == 0
+    assert s.owed == 60 and s.status()["backlog"] == 60 and len(a.buffer) == 60
+    assert a.schedule.stage == 2 and any(d.weights for d in dues)     # stage change
+    ck = [d.checkpoint for d in dues if d.checkpoint][-1]
+    assert ck["session"]["owed"] == 60                    # the debt is saved with the rows
+    weights = []
+    for i in range(60):
+        t[0] += 0.25
+        due = s.train_step()
+        assert due is not None
+        if due.weights:
+            weights.append(t[0])
+            s.actor_weights()
+    assert s.train_step() is None                         # the ceiling: one per transition
+    assert a.critic_steps == 60 * cfg.learn.updates_per_step and s.status()["utd"] == 1.0
+    assert weights == [float(i) for i in range(1, 16)], weights   # weights_period_s
+    status = s.status()
+    assert status["backlog"] == 0 and status["weights_age_s"] == pytest.approx(0.0)
+    assert status["utd_10s"] == float("inf")       # the last 10 s: updates, no new data
+    feed(s, "", st.rows(30))                              # more data: owed again, no update
+    assert s.owed == 30 and a.critic_steps == 60
+    t[0] += 20.0
+    s.train_step()
+    assert s.status()["utd_10s"] == pytest.approx(1 / 30)    # 1 update for 30 new rows
+    r = Session(load_config("config/pendulum.yaml", {**SMALL, "learning_starts": 20,
+                                                     "pretrain_episodes": 1, "resume": True}),
+                SPACES, [""], out_dir=tmp_path, log=Lines(), lockstep=False)
+    assert r.owed == 30 and r.agent.critic_steps == 60 and len(r.agent.buffer) == 90

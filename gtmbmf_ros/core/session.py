@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -49,6 +50,7 @@ EPISODE_FIELDS = ["episode", "env_steps", "return", "length", "stage", "horizon"
                   "source"]
 EVAL_FIELDS = ["episode", "env_steps", "eval_return", "eval_std", "stage", "horizon", "source"]
 REPORT_EVERY_S = 10.0
+UTD_WINDOW_S, UTD_SAMPLE_S = 10.0, 0.5
 
 
 @dataclass
@@ -72,7 +74,8 @@ class Session:
                  *, out_dir: str | Path | None = None, lockstep: bool = True,
                  prefill: Iterable[str] = (), log: Log | None = None,
                  clock: Callable[[], float] = time.monotonic, save_config: bool = False,
-                 weights_every: int = 10, report_every_s: float = REPORT_EVERY_S) -> None:
+                 weights_every: int = 10, weights_period_s: float | None = None,
+                 report_every_s: float = REPORT_EVERY_S) -> None:
         tc = cfg.trainer
         if len(set(sources)) != len(sources) or not sources:
             raise SessionError(f"sources must be distinct and at least one: {list(sources)}")
@@ -90,6 +93,7 @@ class Session:
         self.agent = Agent(*spaces, cfg, seed=tc.seed)
         self.sources = {name: Source(name, EpisodePlan(tc)) for name in sources}
         self.weights_every = weights_every
+        self.weights_period_s = weights_period_s    # None: by update count only
         self.report_every_s = report_every_s
         self.weights_version = 0
         self.owed = 0                     # updates owed to ingested transitions (not lockstep)
@@ -113,6 +117,10 @@ class Session:
             (self.out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
         self._t0 = clock() - wall_s
         self._report_at, self._report_steps = clock(), self.agent.env_steps
+        self._weights_at, self._weights_updates = clock(), self.agent.updates
+        # (time, env steps, critic steps) every UTD_SAMPLE_S: the achieved UTD of the last
+        # UTD_WINDOW_S seconds
+        self._utd: deque = deque([(clock(), self.agent.env_steps, self.agent.critic_steps)])
         self._live = self.live()
 
     # -- reading -------------------------------------------------------------------------
@@ -157,14 +165,35 @@ class Session:
                   "weights_version": self.weights_version,
                   "lost": sum(s.lost for s in states),
                   "broken_episodes": sum(s.broken_episodes for s in states),
-                  "sim_restarts": sum(s.restarts for s in states), **a.last_losses}
+                  "sim_restarts": sum(s.restarts for s in states),
+                  "utd": a.critic_steps / a.env_steps if a.env_steps else 0.0,
+                  "utd_10s": self.recent_utd(), "backlog": self.owed,
+                  "weights_age_s": round(self.clock() - self._weights_at, 3), **a.last_losses}
         if len(self.sources) > 1:
             for s in self.sources.values():
                 values[f"ingested{s.name}"] = s.state.ingested
         return values
 
+    def recent_utd(self) -> float:
+        """Critic (gradient) steps per training transition over the last 10 s: the achieved
+        update-to-data ratio (inf: catching up with no new data; nan: idle)."""
+        self._sample_utd()
+        t, steps, crit = self._utd[0]
+        a = self.agent
+        if a.env_steps > steps:
+            return (a.critic_steps - crit) / (a.env_steps - steps)
+        return float("inf") if a.critic_steps > crit else float("nan")
+
+    def _sample_utd(self) -> None:
+        now, a = self.clock(), self.agent
+        if now - self._utd[-1][0] >= UTD_SAMPLE_S:
+            self._utd.append((now, a.env_steps, a.critic_steps))
+        while len(self._utd) > 1 and self._utd[1][0] <= now - UTD_WINDOW_S:
+            self._utd.popleft()
+
     def actor_weights(self) -> ActorWeights:
         """The actor to publish now (a copy), under the next version number."""
+        self._weights_at, self._weights_updates = self.clock(), self.agent.updates
         self.weights_version += 1
         state = {k: v.numpy() for k, v in self.agent.actor_state().items()}
         return ActorWeights(self.weights_version, actor_meta(self.agent), state)
@@ -211,7 +240,8 @@ class Session:
 
     def train_step(self) -> Due | None:
         """One ``update()`` owed to an ingested transition (``lockstep=False``), or None when
-        the updates have caught up with the transitions."""
+        the updates have caught up with the transitions: at most one ``update()``
+        (``updates_per_step`` gradient steps) per training transition, ever."""
         if self.owed <= 0:
             return None
         self.owed -= 1
@@ -225,10 +255,14 @@ class Session:
         a.update()
         if a.updates != n and a.updates % self.weights_every == 0:
             due.weights = True
+        elif self.weights_period_s is not None and a.updates > self._weights_updates and \
+                self.clock() - self._weights_at >= self.weights_period_s:
+            due.weights = True          # slow updates: fresh weights at least this often
 
     def _after(self, due: Due) -> Due:
         due.schedule_changed = self._sync_live()
         due.report = self.report()
+        self._sample_utd()
         return due
 
     def _sync_live(self) -> bool:
@@ -322,7 +356,7 @@ class Session:
         """The progress line, once every ``report_every_s`` seconds (or now if ``force``)."""
         now = self.clock()
         dt = now - self._report_at
-        if not force and dt < self.report_every_s:
+        if not force and (dt < self.report_every_s or self._finished):
             return None
         a, sch = self.agent, self.agent.schedule
         total = self.cfg.trainer.total_steps * len(self.sources)
@@ -336,7 +370,7 @@ class Session:
                 f"ETA {_fmt_duration(eta)}, stage {sch.stage} ({STAGE_NAMES[sch.stage]}), "
                 f"H {sch.horizon}, {ev}")
         if not self.lockstep:
-            line += f", {self.owed} updates owed"
+            line += f", UTD {self.recent_utd():.2f} (10 s), {self.owed} updates owed"
         return line
 
     # -- live parameters -----------------------------------------------------------------

@@ -1,11 +1,17 @@
 """``learner`` node: transitions in, a learning session, actor weights and status out.
 
 A thin adapter around ``core.session.Session`` (the in-process trainer drives the same
-object): callbacks decode, validate and enqueue; one training thread hands each transition to
-the session, in arrival order, and publishes what the session says is due. With the session in
-lockstep, every training transition is ``observe`` + one ``update()``, and each sim is held
-back by its ``learner_progress`` so the lag stays bounded. With ``sources: [/env0, /env1, ...]``
-one learner serves several sim+policy pairs: one buffer, one schedule, weights to every policy.
+object): callbacks decode, validate and enqueue; one training thread hands the transitions to
+the session, in arrival order, and publishes what the session says is due.
+
+Lockstep (default, for lockstep sims): every training transition is ``observe`` + one
+``update()``, in arrival order (the in-process trainer's algorithm), and each sim is held back
+by its ``learner_progress``. ``decoupled: true`` (real-time sims, robots): every transition
+goes into the buffer as soon as the thread is between two updates, and updates run
+continuously, at most one ``update()`` per ingested training transition; the actor goes out
+every ``weights_every`` updates and at least every ``weights_period_s``. With ``sources:
+[/env0, /env1, ...]`` one learner serves several sim+policy pairs: one buffer, one schedule,
+weights to every policy.
 """
 from __future__ import annotations
 
@@ -19,7 +25,7 @@ from rclpy.node import Node
 
 from ..core.config import Config, field_specs
 from ..core.seeding import seed_everything
-from ..core.session import Session, SessionError, Transition, env_spaces, source_key
+from ..core.session import Due, Session, SessionError, Transition, env_spaces, source_key
 from ..envs import make_env
 from ..wire import DropCounter, WireError, encode_status, load_schema
 from .fairlock import FairRLock
@@ -32,6 +38,14 @@ LEARNER_PARAMS = (
               read_only=True),
     NodeParam("weights_every", int, 10, "Publish the actor every this many updates (and at "
               "every stage change).", 1, 1_000_000),
+    NodeParam("decoupled", bool, False, "Train at the learner's own pace (real-time sims, "
+              "robots): every transition goes into the buffer on arrival, updates run "
+              "continuously, at most one update() (updates_per_step gradient steps) per "
+              "training transition. Off: one update() per training transition in arrival "
+              "order, the in-process trainer's algorithm (lockstep sims).", read_only=True),
+    NodeParam("weights_period_s", float, 1.0, "decoupled: publish the actor at least this "
+              "often while updates run (when weights_every updates take longer).",
+              0.01, 3600.0),
     NodeParam("status_period", float, 1.0, "Seconds between learner_status messages (also the "
               "learner_progress heartbeat).", 0.05, 3600.0),
     NodeParam("prefill_bags", tuple, (), "Bag folders whose training transitions pre-fill the "
@@ -57,7 +71,6 @@ def topic(ns: str, name: str) -> str:
 @dataclass
 class Link:
     """One sim+policy pair's outgoing topics."""
-
     ns: str
     progress: Any
     weights: Any
@@ -79,15 +92,17 @@ class LearnerNode(Node):
         env.close()
         self.dims = {"obs_dim": spaces.obs_dim, "act_dim": spaces.act_dim}
         log = self.get_logger()
+        p = self.params
         try:
-            self.session = Session(self.cfg, spaces, list(self.params["sources"]),
-                                   prefill=self.params["prefill_bags"], log=log,
-                                   weights_every=self.params["weights_every"])
+            self.session = Session(
+                self.cfg, spaces, list(p["sources"]), lockstep=not p["decoupled"],
+                prefill=p["prefill_bags"], log=log, weights_every=p["weights_every"],
+                weights_period_s=p["weights_period_s"] if p["decoupled"] else None)
         except SessionError as exc:
             log.fatal(f"refusing to start: {exc}")
             raise SystemExit(f"learner: refusing to start: {exc}") from None
         self.lock = FairRLock()     # executor callbacks are never starved by training
-        self.exit_code: int | None = None
+        self.exit_code, self.finished = None, False     # exit_code ends run_node's spin
         self.drops = DropCounter(lambda m: log.warning(m))
         self.schemas = {n: load_schema(n) for n in ("transition", "learner_progress",
                                                     "actor_weights", "learner_status")}
@@ -134,9 +149,10 @@ class LearnerNode(Node):
             self.params[name] = changes[name]
             if name == "status_period":
                 self.status_timer.timer_period_ns = int(changes[name] * 1e9)
-            elif name == "weights_every":
+            elif name == "weights_every" or (name == "weights_period_s"
+                                             and self.params["decoupled"]):
                 with self.lock:
-                    self.session.weights_every = changes[name]
+                    setattr(self.session, name, changes[name])
         if {"stage", "horizon"} & set(changes):
             with self.lock:
                 live = self.session.live()
@@ -161,20 +177,50 @@ class LearnerNode(Node):
             self.drops.drop("transition", "backlog", "learner inbox full")
 
     def train_loop(self) -> None:
-        """Training thread: one transition at a time, in arrival order."""
+        """Training thread: transitions in arrival order; decoupled, the updates in between."""
+        step = self._decoupled_step if self.params["decoupled"] else self._lockstep_step
         while not self.stopping.is_set():
             try:
-                source, t = self.inbox.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            try:
-                with self.lock:
-                    due = self.session.ingest(self.links[source].ns, t)
-                self.carry_out(due)
+                step()
             except Exception as exc:  # never die silently: report and stop (close() saves)
                 self.get_logger().error(f"training failed: {exc!r}")
                 self.exit_code = 1
                 return
+
+    def _lockstep_step(self) -> None:
+        try:
+            source, t = self.inbox.get(timeout=0.1)
+        except queue.Empty:
+            return
+        with self.lock:
+            due = self.session.ingest(self.links[source].ns, t)
+        self.carry_out(due)
+
+    def _decoupled_step(self) -> None:
+        """Everything that arrived into the buffer, then one owed update."""
+        items = []
+        try:
+            items.append(self.inbox.get(timeout=0.1 if self.session.owed == 0 else 0))
+            while True:
+                items.append(self.inbox.get_nowait())
+        except queue.Empty:
+            pass
+        if items:
+            with self.lock:
+                dues = [self.session.ingest(self.links[i].ns, t) for i, t in items]
+            ckpt = next((d.checkpoint for d in reversed(dues) if d.checkpoint), None)
+            for due in dues:
+                due.checkpoint = None               # the newest one is written once
+                due.progress = None                 # and each source told once, below
+                self.carry_out(due)
+            if ckpt is not None:
+                self.session.save(ckpt)
+            for ns in dict.fromkeys(d.source for d in dues):
+                self.publish_progress(ns)
+        with self.lock:
+            due = self.session.train_step()
+        if due is not None or self.finished:
+            self.carry_out(due or Due())
 
     def carry_out(self, due) -> None:
         """Do what the session said is due: checkpoint (written without the lock), weights,
@@ -191,7 +237,10 @@ class LearnerNode(Node):
             self.gate.mirror(live)
         if due.report:
             self.get_logger().info(due.report)
-        if due.finished and self.params["exit_when_done"]:
+        if due.finished:
+            self.finished = True
+        # decoupled: the run ends once the updates owed to its transitions have run too
+        if self.finished and self.params["exit_when_done"] and self.session.owed == 0:
             self.exit_code = 0
 
     # -- outputs -------------------------------------------------------------------------
@@ -217,8 +266,10 @@ class LearnerNode(Node):
     def publish_status(self) -> None:
         self.publish_progress()            # doubles as a heartbeat for sims that join late
         with self.lock:
-            values = {**self.session.status(), "refused_params": self.gate.refused,
-                      "inbox": self.inbox.qsize(), **self.drops.as_dict()}
+            values = self.session.status()
+            inbox = self.inbox.qsize()
+            values.update({"refused_params": self.gate.refused, "inbox": inbox,
+                           "backlog": values["backlog"] + inbox, **self.drops.as_dict()})
             report = self.session.report()
         self.pub_status.publish(encode_status(values, "gtmbmf_ros/learner",
                                               stamp=self.get_clock().now().to_msg()))
