@@ -98,3 +98,27 @@ def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env,
     assert len(rows) == 4 and all(int(r["length"]) == 200 for r in rows)
     assert float(rows[2]["wall_s"]) >= wall
     assert [int(r["episode"]) for r in read_csv(tmp_path / "evals.csv")] == [0, 2, 4]
+
+
+def test_learner_run_directory_rule(ros_env, tmp_path):
+    """The learner node follows the session's rule: resume without a checkpoint and a start
+    into a previous run are refused with one line; overwrite replaces the run."""
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "episodes.csv").write_text("episode,env_steps\n0,200\n")
+    cases = {"empty": {"resume": True}, "old": {}, "replaced": {"overwrite": True}}
+    (tmp_path / "replaced").mkdir()
+    (tmp_path / "replaced" / "evals.csv").write_text("episode,env_steps\n0,0\n")
+    procs = {name: ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
+        {**graph.FAST, **over, "out_dir": str(tmp_path / name)})) for name, over in cases.items()}
+    for name in ("empty", "old"):
+        assert procs[name].wait(120) == 1, ros_env.output(procs[name])
+        text = ros_env.output(procs[name])
+        lines = [ln for ln in text.splitlines() if ln.startswith("learner: refusing to start")]
+        assert len(lines) == 1 and "Traceback" not in text, text
+        assert str(tmp_path / name) in lines[0], lines
+    assert "no " in ros_env.output(procs["empty"]) and "to continue" in \
+        ros_env.output(procs["empty"])
+    assert "holds a previous run (episodes.csv)" in ros_env.output(procs["old"])
+    ros_env.wait_output(procs["replaced"], "learner ready", 120)
+    assert read_csv(tmp_path / "replaced" / "evals.csv") == []
+    assert (tmp_path / "old" / "episodes.csv").read_text() == "episode,env_steps\n0,200\n"
