@@ -71,6 +71,14 @@ LEARNER_PARAMS = (
              read_only=True),
     _learner("weights_every", int, 10, "Publish the actor every this many updates (and at "
              "every stage change).", 1, 1_000_000),
+    _learner("decoupled", bool, False, "Train at the learner's own pace (real-time sims, "
+             "robots): every transition goes into the buffer on arrival, updates run "
+             "continuously, at most one update() (updates_per_step gradient steps) per "
+             "training transition. Off: one update() per training transition in arrival "
+             "order, the in-process trainer's algorithm (lockstep sims).", read_only=True),
+    _learner("weights_period_s", float, 1.0, "decoupled: publish the actor at least this "
+             "often while updates run (when weights_every updates take longer).",
+             0.01, 3600.0),
     _learner("status_period", float, 1.0, "Seconds between learner_status messages (also the "
              "learner_progress heartbeat).", 0.05, 3600.0),
     _learner("prefill_bags", tuple, (), "Bag folders whose training transitions pre-fill the "
