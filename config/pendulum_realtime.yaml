@@ -29,3 +29,7 @@
   ros__parameters:
     eval_period_s: 0.0          # robot time, not wall time, decides
     eval_every_steps: 250       # every 5 robot-seconds at 50 Hz
+/learner:
+  ros__parameters:
+    decoupled: true             # the robot does not wait: transitions go to the buffer on arrival,
+                                # updates run at the learner's pace (at most one per transition)

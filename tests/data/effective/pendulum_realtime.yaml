@@ -34,6 +34,7 @@
     plan_noise: 0.3
     plan_batch: 64
     plan_every: 1
+    label_pool: 0
     plan_precision: exact
     algo: gtmbmf
     pretrain_episodes: 2
@@ -59,6 +60,8 @@
     sources:
     - ''
     weights_every: 10
+    decoupled: true
+    weights_period_s: 1.0
     status_period: 1.0
     prefill_bags: []
     inbox_size: 100000
