@@ -49,7 +49,8 @@ _OTHER_QOS = QosSpec("reliable", "volatile", "keep_last", 100)   # a "name:pkg/m
 # sync), actor_weights, and /parameter_events.
 DEFAULT_TOPICS = ("observation", "command", "reward", "joint_states", "transition", "episode",
                   "actor_weights", "learner_status", "learner_progress", "sim_status",
-                  "policy_status", "/clock", "/parameter_events")
+                  "policy_status", "evaluation", "evaluator_status", "/clock",
+                  "/parameter_events")
 
 
 @functools.lru_cache(maxsize=1)

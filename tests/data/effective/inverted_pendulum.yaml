@@ -1,6 +1,7 @@
 # Effective parameters of config/inverted_pendulum.yaml at c842707 (dataclass and node defaults + the file),
 # written once from that commit. The same seed must keep giving the same results, so
 # they are pinned literally (tests/test_params_files.py).
+# The recorder's default topics gained evaluation and evaluator_status with the evaluator node.
 /**:
   ros__parameters:
     actor_hidden:
@@ -94,6 +95,8 @@
     - learner_progress
     - sim_status
     - policy_status
+    - evaluation
+    - evaluator_status
     - /clock
     - /parameter_events
     stamp: auto

@@ -1,5 +1,6 @@
 # Effective parameters of config/pendulum_realtime.yaml when it was added (dataclass and node
 # defaults + the file), pinned literally like the other tasks (tests/test_params_files.py).
+# The recorder's default topics gained evaluation and evaluator_status with the evaluator node.
 /**:
   ros__parameters:
     actor_hidden:
@@ -100,6 +101,8 @@
     - learner_progress
     - sim_status
     - policy_status
+    - evaluation
+    - evaluator_status
     - /clock
     - /parameter_events
     stamp: auto
