@@ -50,9 +50,9 @@ TODAY = {"num_samples": 128, "plan_batch": 64, "plan_every": 1, "plan_precision"
 VARIANTS = {
     "today (c842707 planner)": {**TODAY},
     "today's config, this code": {**TODAY},
-    "plan_every 4": {**TODAY, "plan_every": 4},
-    "precision fast": {**TODAY, "plan_precision": "fast"},
-    "new: plan_every 4 + fast": {**TODAY, "plan_every": 4, "plan_precision": "fast"},
+    "plan_precision fast": {**TODAY, "plan_precision": "fast"},
+    "fast + plan_every 2": {**TODAY, "plan_precision": "fast", "plan_every": 2},
+    "fast + plan_every 4": {**TODAY, "plan_precision": "fast", "plan_every": 4},
 }
 BASELINE = "today (c842707 planner)"
 
@@ -211,7 +211,7 @@ def label_agreement(cfg: Config, state: dict, plans: int) -> None:
     agent.load_state_dict(copy.deepcopy(state))
     rng = np.random.default_rng(0)
     same = total = 0
-    diffs = []
+    diffs, moved = [], []
     for i in range(plans):
         h = 10 - i * 10 // plans
         states = agent.buffer.sample(cfg.planner.plan_batch, rng).obs
@@ -224,11 +224,15 @@ def label_agreement(cfg: Config, state: dict, plans: int) -> None:
         agent.gen.set_state(g)
         fast = plan(states, PlannerSettings(**{**vars(st), "precision": "fast"}), agent.model,
                     agent.actor, agent.actor_t, agent.critic_t, agent.gen)
-        same += int((exact.action == fast.action).all(1).sum())
+        equal = (exact.action == fast.action).all(1)
+        same += int(equal.sum())
         total += states.shape[0]
         diffs.append(float((exact.best_score - fast.best_score).abs().max()))
+        moved += (exact.action - fast.action).abs().max(1).values[~equal].tolist()
     print(f"labels: precision=fast picked the exact label for {same} of {total} start states "
-          f"({plans} plans, H 10..1); largest |best-score difference| {max(diffs):.2e}")
+          f"({plans} plans, H 10..1); largest |best-score difference| {max(diffs):.2e}; "
+          f"where the label differs, it moved by {np.mean(moved) if moved else 0:.3f} on "
+          f"average (action range {float(agent.high[0] - agent.low[0]):g})")
 
 
 def main() -> None:
@@ -238,6 +242,8 @@ def main() -> None:
     ap.add_argument("--horizons", default="10,7,4,1")
     ap.add_argument("--baseline-rev", default="c842707")
     ap.add_argument("--labels", type=int, default=0, help="plans for the label check")
+    ap.add_argument("--labels-checkpoint", help="a trainer checkpoint.pt whose agent the label "
+                    "check uses (default: the agent after stage 1)")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -247,7 +253,10 @@ def main() -> None:
     state = pretrained_state(base)
     print(f"stage 1 trained once ({time.perf_counter() - t0:.0f} s wall)", flush=True)
     if args.labels:
-        label_agreement(load_config(CONFIG, VARIANTS["new: plan_every 4 + fast"]), state,
+        from gtmbmf_ros.core.checkpoint import load_checkpoint
+        label_state = (load_checkpoint(args.labels_checkpoint)["agent"]
+                       if args.labels_checkpoint else state)
+        label_agreement(load_config(CONFIG, VARIANTS["plan_precision fast"]), label_state,
                         args.labels)
     if args.compile:
         compile_check(state, base)

@@ -14,7 +14,6 @@ import torch
 
 from . import ddpg
 from .config import Config, spec_by_name
-from .labels import LabelPool
 from .model_learning import model_step, refresh_normalizers
 from .networks import Actor, Critic, WorldModel
 from .planner import PlannerSettings, PlanResult, plan
@@ -52,8 +51,6 @@ class Agent:
         self.last_losses: dict[str, float] = {}
         self._labels: tuple[torch.Tensor, torch.Tensor] | None = None   # plan_every sharing
         self._label_uses = 0
-        pool = cfg.planner.label_pool
-        self.label_pool = LabelPool(pool, obs_dim, act_dim) if pool else None
 
     # -- acting --------------------------------------------------------------------------
     @property
@@ -152,18 +149,14 @@ class Agent:
         return out
 
     def _imitation_batch(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
-        """(states, planner labels) for one imitation step: a planner call every plan_every-th
-        actor update of an env step; the batch is that call's labels, or a draw from the
-        label pool."""
+        """(states, planner labels) for one imitation step: the planner runs on the first
+        plan_batch states of the minibatch at every plan_every-th actor update of an env step,
+        and the updates in between fit that call's states and labels again."""
         pc = self.cfg.planner
         if self._labels is None or self._label_uses % pc.plan_every == 0:
             states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
             self._labels = (states, self.plan(states).action)
-            if self.label_pool is not None:
-                self.label_pool.add(*self._labels)
         self._label_uses += 1
-        if self.label_pool is not None:
-            return self.label_pool.sample(self._labels[0].shape[0], self.rng)
         return self._labels
 
     def end_episode(self) -> None:
@@ -190,8 +183,6 @@ class Agent:
         return {
             **{n: getattr(self, n).state_dict() for n in nets},
             "buffer": self.buffer.state_dict(),
-            **({"label_pool": self.label_pool.state_dict()} if self.label_pool is not None
-               else {}),
             "schedule": self.schedule.state_dict(),
             "counters": {"env_steps": self.env_steps, "updates": self.updates,
                          "critic_steps": self.critic_steps},
@@ -204,8 +195,6 @@ class Agent:
                   "opt_actor", "opt_critic", "opt_model"):
             getattr(self, n).load_state_dict(state[n])
         self.buffer.load_state_dict(state["buffer"])
-        if self.label_pool is not None and "label_pool" in state:
-            self.label_pool.load_state_dict(state["label_pool"])
         self.schedule.load_state_dict(state["schedule"])
         self.env_steps = int(state["counters"]["env_steps"])
         self.updates = int(state["counters"]["updates"])

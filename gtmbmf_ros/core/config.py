@@ -100,11 +100,6 @@ class PlannerConfig:
                            "actor updates of an env step, which all fit the same plan_batch "
                            "states and labels (1: fresh labels for every update, as in the "
                            "paper; updates_per_step: one planner call per env step).", 1, 64)
-    label_pool: int = knob(0, "Imitation: each actor update fits plan_batch labels drawn at "
-                           "random from the planner's last this many labelled states instead "
-                           "of the latest call's own (0: off), so the updates that share a "
-                           "planner call (plan_every) fit different batches.", 0, 1_000_000,
-                           read_only=True)
     plan_precision: str = knob("exact", "exact: the planner's reference float32 arithmetic, "
                                "reproducible to the bit; fast: the same scores up to float "
                                "rounding from a model rollout with the normalisers folded "
