@@ -35,7 +35,6 @@
     plan_noise: 0.3
     plan_batch: 64
     plan_every: 1
-    label_pool: 0
     plan_precision: exact
     algo: gtmbmf
     pretrain_episodes: 2
