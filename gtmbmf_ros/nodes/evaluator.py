@@ -17,7 +17,7 @@ from rclpy.node import Node
 
 from ..core.config import Config
 from ..core.evaluator import EvaluationRun, OfflineEvaluator, SnapshotTrigger
-from ..wire import DropCounter, WireError, encode_status, load_schema
+from ..wire import DropCounter, WireError, load_schema, node_status
 from ..core.node_params import EVALUATOR_CONFIG, EVALUATOR_PARAMS
 from .params import declare_config, declare_node_params
 from .runtime import run_node
@@ -140,7 +140,7 @@ class EvaluatorNode(Node):
 
     def publish_status(self) -> None:
         values = {**self.run.status(), **self.drops.as_dict()}
-        self.pub_status.publish(encode_status(values, self.get_fully_qualified_name()))
+        self.pub_status.publish(node_status(self, values))
 
     def close(self) -> None:
         self.stopping.set()

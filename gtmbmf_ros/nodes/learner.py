@@ -28,7 +28,7 @@ from ..core.node_params import LEARNER_PARAMS, LEARNER_STAGE
 from ..core.seeding import seed_everything
 from ..core.session import Due, Session, SessionError, Transition, env_spaces, source_key
 from ..envs import make_env
-from ..wire import DropCounter, WireError, encode_status, load_schema
+from ..wire import DropCounter, WireError, load_schema, node_status
 from .fairlock import FairRLock
 from .params import ParamGate, declare_config, declare_node_params, descriptor
 from .runtime import run_node
@@ -243,8 +243,7 @@ class LearnerNode(Node):
             values.update({"refused_params": self.gate.refused, "inbox": inbox,
                            "backlog": values["backlog"] + inbox, **self.drops.as_dict()})
             report = self.session.report()
-        self.pub_status.publish(encode_status(values, "gtmbmf_ros/learner",
-                                              stamp=self.get_clock().now().to_msg()))
+        self.pub_status.publish(node_status(self, values))
         if report:
             self.get_logger().info(report)
 
