@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-full]|full]
+# usage: bench/same_seed_run.sh TREE OUTDIR [quick|full]   (run from the repository root)
 # Same seed, same results across a refactor: run it on the old tree (git worktree add /tmp/old <commit>)
 # and on this one, then bench/same_seed_compare.sh /tmp/eq_old /tmp/eq_new must print "same" for every file.
 # Runs the in-process trainer from TREE on fixed seeds/configs; writes OUTDIR/<name>/{episodes,evals}.csv
