@@ -1,5 +1,5 @@
-"""A real-time source (the test, publishing 50 transitions a second whatever the learner does,
-as a robot would) feeding a learner with ``decoupled: true`` that cannot keep up: every
+"""A real-time source (the test, publishing 250 transitions a second whatever the learner does,
+as a fast robot would) feeding a learner with ``decoupled: true`` that cannot keep up: every
 transition goes into the buffer (none dropped for backlog), updates lag but never exceed one
 update() per transition, learner_status reports the achieved UTD, the backlog and the age of
 the last weights, the episode books stay exact, and the run ends once every owed update ran."""
@@ -18,10 +18,12 @@ from gtmbmf_ros.core.checkpoint import load_checkpoint
 from gtmbmf_ros.core.results import read_csv
 
 pytestmark = pytest.mark.ros
-UPS, HZ, EPISODES, EP_LEN = 4, 50.0, 3, 200
-# imitation updates (K 128 on 16 states, 4 actor-critic steps each) take longer than 20 ms here
+UPS, HZ, EPISODES, EP_LEN = 4, 250.0, 3, 200
+# the source must outrun the learner on any machine CI gets: four imitation updates (K 256 on
+# 16 states) per transition take well over the 4 ms a transition has at 250 Hz (at 50 Hz with
+# K 128 a fast CI machine nearly kept up: backlog 11)
 RUN = {"total_steps": EPISODES * EP_LEN, "eval_every": 0, "updates_per_step": UPS,
-       "num_samples": 128, "decoupled": True, "weights_period_s": 0.5, "status_period": 0.25,
+       "num_samples": 256, "decoupled": True, "weights_period_s": 0.5, "status_period": 0.25,
        "checkpoint_every": 1, "weights_every": 10_000}     # weights by the period only
 
 

@@ -30,6 +30,9 @@ VALID = {
                  "truncated": 1}, None),
     "learner_progress": ({"ingested": 40, "episode": 1, "train_episodes": 1,
                           "train_steps": 40, "eval_due": 1}, None),
+    "evaluation": ({"eval": 3, "weights_version": 12, "robot_steps": 900, "env_steps": -1,
+                    "episode": 4, "eval_return": -180.5, "eval_std": 12.25, "episodes": 5},
+                   None),
 }
 STRUCTURE = ["label", "long_label", "label_order", "dim_size", "huge_layout", "dim_size_only",
              "stride", "offset", "dim_missing", "dim_extra", "data_short", "data_long",

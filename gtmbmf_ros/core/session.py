@@ -349,7 +349,9 @@ class Session:
             due.checkpoint = self.snapshot()
         if not self._finished and self.finished:
             self._finished = due.finished = True
-            self.log.info(f"run complete: {self.agent.env_steps} training steps")
+            owed = (f"; {self.owed} updates owed, training on until they have run"
+                    if self.owed else "")
+            self.log.info(f"run complete: {self.agent.env_steps} training steps{owed}")
 
     # -- progress line -------------------------------------------------------------------
     def report(self, force: bool = False) -> str | None:
