@@ -31,8 +31,9 @@ from gtmbmf_ros.core.results import read_csv
 from gtmbmf_ros.wire import load_schema
 
 pytestmark = pytest.mark.ros
+EP_LEN = 200                     # the pendulum's episodes (time limit, no termination)
 RECOVER_S = 120.0                # the longest a restart may take (a generous bound, not a pace)
-TOTAL = 1400                     # 7 training episodes of 200 steps
+TOTAL = 2000                     # 10 training episodes of 200 steps
 # resync_after: the sim waits for a restarted learner instead of running on without it after
 # 5 s (the default); a learner restart on a loaded 2-core CI machine can take far longer than
 # that (process start, torch and rclpy imports), and running on is a different path from the
@@ -82,6 +83,11 @@ def mid_episode(probe, min_episode: int, what: str) -> dict:
                                         and 60 <= t["step"] <= 140), None), 120, what)
 
 
+def proc_state(pid: int) -> str:
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().rsplit(")", 1)[1].split()[0]
+
+
 def freeze_mid_episode(probe, procs, born: int, min_episode: int, what: str) -> dict:
     """Stop the policy (SIGSTOP) in the middle of a training episode >= min_episode; returns
     the sim's last transition, the policy left stopped: the sim waits for its command,
@@ -94,6 +100,8 @@ def freeze_mid_episode(probe, procs, born: int, min_episode: int, what: str) -> 
     while True:
         mid_episode(probe, min_episode, what)
         os.kill(policy.pid, signal.SIGSTOP)
+        probe.wait_for(lambda: proc_state(policy.pid) == "T", 30, "the policy stopped",
+                       seen=lambda: proc_state(policy.pid))
         stopped = time.time_ns()
         first = probe.wait_for(lambda: probe.messages("sim_status", since=stopped), RECOVER_S,
                                "a sim_status after the policy stopped")[0]
@@ -109,6 +117,8 @@ def freeze_mid_episode(probe, procs, born: int, min_episode: int, what: str) -> 
             seen=lambda: len(probe.messages("transition", since=born)))
         assert len(sent) == steps, (len(sent), idle)
         last = sent[-1]
+        print(f"frozen at {'eval' if last['eval'] else 'train'} episode {last['episode']} "
+              f"step {last['step']} (wanted a training episode >= {min_episode})")
         if not (last["eval"] or last["terminated"] or last["truncated"]) \
                 and last["episode"] >= min_episode:
             return last
@@ -236,7 +246,10 @@ def test_sim_and_policy_restarts_mid_episode(ros_env, recorder, tmp_path):
     rows = read_csv(tmp_path / "episodes.csv")
     assert [int(r["episode"]) for r in rows] == list(range(len(rows)))
     assert sum(int(r["length"]) for r in rows) == TOTAL
-    assert sorted(int(r["length"]) for r in rows)[0] == len(broken)   # the broken one
+    # 200-step episodes but the broken one and the last, which the budget cuts short
+    full, rest = divmod(TOTAL - len(broken), EP_LEN)
+    assert sorted(int(r["length"]) for r in rows) == sorted(
+        [len(broken)] + [EP_LEN] * full + ([rest] if rest else [])), rows
     sim_out = ros_env.output(procs["sim"])
     assert "resuming the run there" in sim_out and "run complete" in sim_out
     print("\nrecovery after SIGKILL (kill -> first new transition): "
