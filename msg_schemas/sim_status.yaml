@@ -16,5 +16,6 @@ keys:
   - {key: "stale_commands", units: count, doc: "commands ignored (wrong seq: duplicates of resends, late answers)"}
   - {key: "physics_errors", units: count, doc: "episodes ended by a physics error"}
   - {key: "resyncs", units: count, doc: "times the learner's progress stalled and the sim went on"}
-  - {key: "waiting", units: flag, doc: "1 while held back by the learner"}
+  - {key: "waiting", units: flag, doc: "1 while held back: by the learner (lockstep lag; real time: no learner listens yet or any more) or the recorder"}
+  - {key: "learner_holds", units: count, doc: "real time: times the robot was held because no learner listened any more"}
   - {key: "dropped/<topic>/<cause>", units: count, doc: "messages rejected by the codec"}

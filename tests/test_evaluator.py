@@ -271,7 +271,8 @@ def test_realtime_sim_waits_for_the_recorder(ros_env, tmp_path):
         "/**": {"ros__parameters": {"out_dir": str(tmp_path), "eval_every": 0,
                                     "total_steps": 100}},
         "/sim": {"ros__parameters": {"lockstep": False, "control_rate": 50.0,
-                                     "wait_for_recorder": True}}}))
+                                     "wait_for_recorder": True,
+                                     "wait_for_learner": False}}}))     # no learner here
     sim = ros_env.spawn_node("gtmbmf_ros.nodes.sim", ["--ros-args", "--params-file", params])
     watcher = Probe(ros_env.domain_id, name="watcher")
     recorder = None

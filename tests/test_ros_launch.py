@@ -106,13 +106,14 @@ def test_sigkill_of_the_launcher_takes_its_nodes(ros_env, tmp_path):
 
 def test_a_node_started_alone_keeps_running_after_its_run(ros_env, tmp_path):
     """Started by a parent that exits at once, with no launcher: it outlives its parent and
-    its own run (real time, no learner), as ROS nodes do."""
+    its own run (real time, no learner: wait_for_learner off), as ROS nodes do."""
     log = tmp_path / "sim.log"
     starter = ros_env.spawn_code(
         "import subprocess, sys\n"
         "p = subprocess.Popen([sys.executable, '-m', 'gtmbmf_ros.nodes.sim', '--ros-args', "
         f"'--params-file', {str(graph.PARAMS)!r}, '-p', 'lockstep:=false', "
-        "'-p', 'control_rate:=200.0', '-p', 'total_steps:=40', '-p', 'eval_every:=0'], "
+        "'-p', 'control_rate:=200.0', '-p', 'total_steps:=40', '-p', 'eval_every:=0', "
+        "'-p', 'wait_for_learner:=false'], "
         f"stdout=open({str(log)!r}, 'wb'), stderr=subprocess.STDOUT)\n"
         "print('STARTED', p.pid, flush=True)\n", name="starter")
     assert starter.wait(30) == 0, ros_env.all_output()

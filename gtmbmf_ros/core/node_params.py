@@ -39,14 +39,20 @@ SIM_PARAMS = (
          0.1, 10_000.0, read_only=True),
     _sim("max_lag", int, 1, "Lockstep: publish the next observation only while the learner "
          "is at most this many training transitions behind.", 0, 1_000_000),
-    _sim("wait_for_learner", bool, True, "Lockstep: apply max_lag (off: run the loop without "
-         "a learner, e.g. to record a fixed policy)."),
+    _sim("wait_for_learner", bool, True, "Lockstep: apply max_lag. Real time: take the first "
+         "step only once every learner this sim feeds (each node publishing its "
+         "learner_progress) subscribes to transition and has reported (logged every 10 s while "
+         "waiting), hold while none listens, and follow a learner that comes back with fewer "
+         "transitions, so it gets every one from seq 0 and the run ends. Off: run without a "
+         "learner, e.g. to record a fixed policy."),
     _sim("wait_for_recorder", bool, False, "Do not start until a node named 'recorder' "
          "subscribes to every topic this sim publishes (record:=true sets it), so the bags "
          "hold the run from its first step.", read_only=True),
     _sim("resync_after", float, 5.0, "Lockstep: if the learner's progress has not moved for "
          "this many seconds while the sim waits, accept the loss (counted) and go on, so a "
-         "restarted learner never deadlocks the loop.", 0.1, 3600.0),
+         "restarted learner never deadlocks the loop. Real time: once the run is complete "
+         "here and the learner, short of what was sent, has not moved for this long, follow "
+         "its count and run the missing steps.", 0.1, 3600.0),
     _sim("resend_after", float, 0.5, "Lockstep: re-publish the observation when no command "
          "came for this many seconds (lost message, restarted policy).", 0.01, 60.0),
 )

@@ -85,10 +85,11 @@ class LearnerNode(Node):
         self.inbox: queue.Queue = queue.Queue(maxsize=self.params["inbox_size"])
         self.stopping = threading.Event()
         s = self.schemas["transition"]
-        for i, link in enumerate(self.links):
+        self.transition_subs = [
             self.create_subscription(s.msg_type(), topic(link.ns, s.topic),
                                      lambda msg, i=i: self.on_transition(i, msg),
                                      s.qos_profile())
+            for i, link in enumerate(self.links)]
         self.status_timer = self.create_timer(self.params["status_period"],
                                               self.publish_status)
         self.gate.mirror(self.session.live())
@@ -249,6 +250,10 @@ class LearnerNode(Node):
 
     def close(self) -> None:
         """Stop training, then final checkpoint and plot, on every way out."""
+        # unsubscribe first: a real-time sim holds the robot once no learner listens, rather
+        # than sending transitions into the inbox of a learner that no longer trains
+        for sub in self.transition_subs:
+            self.destroy_subscription(sub)
         self.stopping.set()
         self.trainer.join(timeout=60)
         if self.cfg.trainer.checkpoint_every:

@@ -4,8 +4,13 @@ Publishes observation, reward, joint_states, transition, episode (and /clock); t
 offers ``sim/reset``.  Lockstep mode advances only when the command for the current
 observation arrived, and waits while the learner is more than ``max_lag`` transitions behind,
 so the loop does what the in-process trainer does.  Real-time mode steps at ``control_rate``
-holding the last command, like a real robot.  The episode protocol (train/eval, seeds, end)
-is core's EpisodePlan, the same object the trainer follows.
+holding the last command, like a real robot; with ``wait_for_learner`` (the default) it takes
+its first step only once every learner it feeds (each node publishing this source's
+``learner_progress``) subscribes to ``transition`` and has reported, holds while no learner
+listens, and follows the learner's count when it comes back short (restarted), so every
+training transition the learner counts reached it and the run ends on the learner's budget.
+The episode protocol (train/eval, seeds, end) is core's EpisodePlan, the same object the
+trainer follows.
 """
 from __future__ import annotations
 
@@ -53,7 +58,8 @@ class SimNode(Node):
         s = self.schemas["command"]
         self.create_subscription(s.msg_type(), s.topic, self.on_command, s.qos_profile())
         s = self.schemas["learner_progress"]
-        self.create_subscription(s.msg_type(), s.topic, self.on_progress, s.qos_profile())
+        self.progress_sub = self.create_subscription(s.msg_type(), s.topic, self.on_progress,
+                                                     s.qos_profile())
         from std_srvs.srv import Trigger
         self.create_service(Trigger, "sim/reset", self.on_reset)
         s = load_schema("sim_status")
@@ -72,6 +78,14 @@ class SimNode(Node):
         self.learner_seen = False
         self._recorder_seen = False
         self.last_progress = time.monotonic()
+        self.last_prog: dict | None = None    # the newest learner_progress
+        self.progress_at = 0.0       # when it came (monotonic)
+        # real time: the learners this sim feeds are subscribed and have reported
+        self.learner_ok = False
+        self.learner_holds = 0       # times the robot was held: no learner listened
+        self.lost_at = 0.0           # when the learner was found gone (monotonic)
+        self.next_watch = 0.0
+        self.wait_logged = 0.0
         self.resyncs = 0
         self.resends = 0             # observations re-published (no command came in time)
         self.learner_restarts = 0    # times the learner's count went back
@@ -102,11 +116,14 @@ class SimNode(Node):
         self.offer()
 
     def lagging(self) -> bool:
-        """Lockstep back-pressure: no learner yet, or it is more than max_lag behind."""
+        """Held back: the recorder (wait_for_recorder) or the learner is not there yet; in
+        lockstep also while the learner is more than max_lag behind."""
         if not self.recorder_ready():
             return True
-        if not (self.p["lockstep"] and self.p["wait_for_learner"]):
+        if not self.p["wait_for_learner"]:
             return False
+        if not self.p["lockstep"]:
+            return not self.learner_ok
         return not self.learner_seen or (not self.episode.eval and
                                          self.sent_train - self.ingested > self.p["max_lag"])
 
@@ -133,6 +150,92 @@ class SimNode(Node):
         if self._recorder_seen:
             self.get_logger().info("recorder subscribed: starting")
         return self._recorder_seen
+
+    # -- real time: the learner is there before the robot moves ---------------------------
+    def learner_missing(self, matched: bool = True) -> str | None:
+        """Why the learners this sim feeds cannot take its transitions yet, or None.
+
+        A learner is a node publishing this source's learner_progress. Each must subscribe
+        to ``transition`` (graph), and with ``matched`` the transition publisher must be
+        matched to at least as many readers as there are learners and recorders among its
+        subscribers (a volatile reliable topic delivers only what is published after the
+        match). The graph does not tell a learner from a tool that only echoes the topic,
+        so a reader that is neither does not count."""
+        def names(infos) -> set[str]:
+            return {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
+        learners = names(self.get_publishers_info_by_topic(self.progress_sub.topic_name))
+        if not learners:
+            return "no node publishes learner_progress"
+        readers = names(self.get_subscriptions_info_by_topic(
+            self.pub["transition"].topic_name))
+        if learners - readers:
+            return f"{', '.join(sorted(learners - readers))} not subscribed to transition"
+        if not matched:
+            return None
+        need = len(learners | {r for r in readers if r.rsplit("/", 1)[1] == "recorder"})
+        if self.pub["transition"].get_subscription_count() < need:
+            return "transition not matched to the learner yet"
+        if self.progress_at <= self.lost_at:
+            return "no learner_progress yet" if not self.lost_at else \
+                "no learner_progress from the learner since it was gone"
+        return None
+
+    def watch_learner(self) -> None:
+        """Real time, every tick: start (or go on) once the learner is there; hold the robot
+        while it is gone. Graph queries at most every 0.1 s while waiting, 1 s while
+        running."""
+        now = time.monotonic()
+        if now < self.next_watch:
+            return
+        self.next_watch = now + (1.0 if self.learner_ok else 0.1)
+        why = self.learner_missing(matched=not self.learner_ok)
+        if self.learner_ok:
+            if why is not None:
+                self.learner_ok, self.pending, self.lost_at = False, True, now
+                self.learner_holds += 1
+                self.wait_logged = now
+                self.get_logger().warning(
+                    f"learner gone ({why}) after {self.sent_train} training transitions: "
+                    "holding the robot until a learner is back (wait_for_learner)")
+            return
+        if why is not None:
+            if now - self.wait_logged >= 10.0 or not self.wait_logged:
+                self.wait_logged = now
+                self.get_logger().info(
+                    f"waiting for the learner before the {'next' if self.sim_steps else 'first'}"
+                    f" step ({why}); wait_for_learner:=false runs without one")
+            return
+        self.learner_ok = True
+        if self.sim_steps and self.last_prog is not None and \
+                self.last_prog["ingested"] != self.sent_train:
+            # it came back with fewer: what was sent while it was gone is lost to it
+            self.learner_restarts += 1
+            self.adopt(self.last_prog, f"the learner came back with {self.ingested} of "
+                       f"{self.sent_train} training transitions")
+            return
+        self.get_logger().info(
+            f"learner subscribed: {'going on' if self.sim_steps else 'starting'}")
+        if self.pending:
+            self.offer()
+
+    def watch_end(self) -> None:
+        """Real time, run complete here: a learner that stopped short of what was sent (it
+        lost transitions: a restart, a drop) would wait forever for the budget. Once its
+        count has not moved for resync_after s while its heartbeat still comes (it is alive,
+        not gone: a gone one is followed when it comes back), follow it and run the missing
+        steps."""
+        now = time.monotonic()
+        if not (self.p["wait_for_learner"] and self.last_prog is not None) or \
+                self.ingested >= self.sent_train or \
+                now - self.last_progress <= self.p["resync_after"] or \
+                now - self.progress_at > self.p["resync_after"]:
+            return
+        self.resyncs += 1
+        self.get_logger().warning(
+            f"run complete here, but the learner has {self.ingested} of {self.sent_train} "
+            f"training transitions and has not moved for {self.p['resync_after']} s: "
+            "following its count")
+        self.adopt(self.last_prog, "transitions lost")
 
     def resend(self) -> None:
         now = time.monotonic()
@@ -171,6 +274,7 @@ class SimNode(Node):
         if ingested != self.ingested or not self.learner_seen:
             self.last_progress = time.monotonic()
         self.ingested, self.learner_seen = ingested, True
+        self.last_prog, self.progress_at = prog, time.monotonic()
         if self.pending and not self.lagging():
             self.offer()
 
@@ -195,6 +299,8 @@ class SimNode(Node):
         still ends on its budget, and start the episode in progress again (the learner has
         not seen its beginning)."""
         self.learner_restarts += 1
+        if not self.p["lockstep"]:
+            self.learner_ok = False   # its transition reader may not be matched yet
         self.get_logger().warning(
             f"learner went back from {self.ingested} to {prog['ingested']} training "
             "transitions (restarted): following its count, episode restarted")
@@ -223,8 +329,11 @@ class SimNode(Node):
 
     def realtime_tick(self) -> None:
         if self.episode is None:
+            self.watch_end()
             return
-        if self.pending:      # held back (wait_for_recorder): the robot starts once it listens
+        if self.p["wait_for_learner"]:
+            self.watch_learner()
+        if self.pending:      # held back: the robot starts once recorder and learner listen
             self.offer()
             return
         self.step(self.latest_action)
@@ -283,6 +392,7 @@ class SimNode(Node):
                   "resends": self.resends, "learner_restarts": self.learner_restarts,
                   "resumed_train_episodes": self.resumed[0],
                   "resumed_train_steps": self.resumed[1],
+                  "learner_holds": self.learner_holds,
                   "waiting": int(self.pending), **self.drops.as_dict()}
         self.pub_status.publish(node_status(self, values))
 
