@@ -19,6 +19,11 @@ against the same specs as the in-process trainer (``core.params_file``); node-on
 (``--set lockstep=false``) go to their node only; anything else is refused with one line
 naming the key and the reason, exit status 2.
 
+A real-time sim (``lockstep: false``, a robot that does not wait) implies a decoupled learner
+(``decoupled: true``, docs/realtime.md): unless ``decoupled`` is set (params file or
+``--set``), the learner gets it, and a note says so; set to false next to a real-time sim, it
+is kept, with a one-line warning (that learner falls behind the robot).
+
 ``--pairs N`` (N >= 2) starts N sim+policy pairs in namespaces /env0 .. /env{N-1} and one
 learner (root namespace) with ``sources: [/env0, ...]``.  Pair i runs with sim
 ``seed = seed + i * SEED_STRIDE`` (its training episodes reset with ``seed_i + n``, so no two
@@ -47,9 +52,10 @@ from typing import Any
 import yaml
 
 from ._paths import share_dir
-from .core.config import spec_by_name
+from .core.config import ROS_SHARED, spec_by_name
 from .core.node_params import NODES, node_only_owners, node_param
-from .core.params_file import BUILTIN, check_setting, check_start, read_params_file
+from .core.params_file import (BUILTIN, block_node, check_setting, check_start,
+                                read_params_file)
 from .core.spec import ConfigError
 
 NODE_NAMES = ("learner", "policy", "sim")
@@ -122,6 +128,52 @@ def pair_seeds(doc: dict, overrides: dict, index: int) -> dict[str, dict]:
             "policy": {"policy_seed": int(pol.get("policy_seed", POLICY_SEED_DEFAULT)) + index}}
 
 
+def settings_of(doc: dict, node: str, name: str) -> list[tuple[str, Any]]:
+    """(block key, value) of every block of the params file that sets ``name`` for a node
+    named ``node`` (``/**``, ``/sim``, ``sim``, ``/env0/sim``), in file order."""
+    out = []
+    for key, block in (doc or {}).items():
+        values = block.get("ros__parameters") if isinstance(block, dict) else None
+        if isinstance(values, dict) and name in values and \
+                (key == ROS_SHARED or block_node(key) == node):
+            out.append((str(key), values[name]))
+    return out
+
+
+def realtime_learner(doc: dict, overrides: dict,
+                     source: str = "the params file") -> tuple[dict, str | None]:
+    """A real-time sim implies a decoupled learner: (what the learner gets on top of the
+    params file, the line to show the user or None).
+
+    Real time: a sim's ``lockstep`` is false (``--set``, or any block reaching a sim). A
+    lockstep learner trains one transition at a time as they come and falls behind a robot
+    that does not wait (its inbox grows, and drops at inbox_size): unless ``decoupled`` is
+    set, the learner gets ``decoupled: true``; set to false, it is kept and warned about."""
+    if "lockstep" in overrides:
+        realtime = overrides["lockstep"] is False
+    else:
+        realtime = any(v is False for _, v in settings_of(doc, "sim", "lockstep"))
+    if not realtime:
+        return {}, None
+    if "decoupled" in overrides:
+        value = overrides["decoupled"]
+        where = f"--set decoupled={ros_value(value)}"
+    else:
+        found = settings_of(doc, "learner", "decoupled")
+        if not found:
+            return {"decoupled": True}, (
+                "the sim runs in real time (lockstep: false): the learner runs decoupled "
+                "(decoupled:=true; set decoupled to choose)")
+        key, value = found[-1]
+        where = f"decoupled: {ros_value(value)} under {key} in {source}"
+    if value is False:
+        return {}, ("warning: the sim runs in real time (lockstep: false) but the learner "
+                    f"is not decoupled ({where}): it trains one transition at a time as "
+                    "they arrive, falls behind the robot and drops transitions at "
+                    "inbox_size (docs/realtime.md)")
+    return {}, None
+
+
 def plan_graph(params_file: Path, overrides: dict, pairs: int = 1, record: bool = False,
                record_dir: Path | None = None,
                evaluator: bool = False) -> list[tuple[str, list[str]]]:
@@ -144,7 +196,7 @@ def plan_graph(params_file: Path, overrides: dict, pairs: int = 1, record: bool 
             extra = (["-r", f"/clock:={ns}/clock", "-r", "learner_status:=/learner_status"]
                      if ns else [])
             out.append((f"recorder{ns}", node_command("recorder", params_file, rec, ns, extra)))
-    learner = for_node("learner", overrides)
+    learner = {**for_node("learner", overrides), **realtime_learner(doc, overrides)[0]}
     if pairs > 1:
         learner["sources"] = namespaces
     out.append(("learner", node_command("learner", params_file, learner)))
@@ -225,6 +277,7 @@ class Run:
     overrides: dict
     out: Path
     plan: list[tuple[str, list[str]]]
+    notes: tuple[str, ...] = ()     # lines for the user (stderr), e.g. the decoupled learner
 
 
 def prepare(args: argparse.Namespace) -> Run:
@@ -254,7 +307,9 @@ def prepare(args: argparse.Namespace) -> Run:
         raise LaunchError(f"--out {out}: exists and is not a directory")
     plan = plan_graph(params_file, overrides, args.pairs, args.record, record_dir,
                       args.evaluator)
-    return Run(Path(params_file), overrides, out, plan)
+    doc = yaml.safe_load(Path(params_file).read_text()) or {}
+    note = realtime_learner(doc, overrides, str(params_file))[1]
+    return Run(Path(params_file), overrides, out, plan, (note,) if note else ())
 
 
 # -- running ---------------------------------------------------------------------------------
@@ -414,6 +469,8 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"gtmbmf_ros.launch: {exc}", file=sys.stderr)
         return EXIT_REFUSED
+    for note in run.notes:      # stderr: --dry-run's stdout stays the commands
+        print(f"gtmbmf_ros.launch: {note}", file=sys.stderr, flush=True)
     if args.dry_run:
         for name, cmd in run.plan:
             print(f"# {name}\n{shlex.join(cmd)}")

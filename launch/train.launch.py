@@ -11,13 +11,15 @@ the params file's node blocks, the /clock remap and the per-pair recorders come 
 helpers, ``gtmbmf_ros.launch.pair_namespaces / pair_seeds / node_block``). The nodes are
 built in an OpaqueFunction because N is only known once the launch arguments are resolved.
 The params file is validated first, against the same specs as the plain launcher and the
-trainer: a typo or a bad value stops the launch with one line naming the key.
+trainer: a typo or a bad value stops the launch with one line naming the key. A real-time sim
+(``lockstep: false``) implies a decoupled learner unless the file sets ``decoupled``, with the
+plain launcher's note or warning (``gtmbmf_ros.launch.realtime_learner``).
 """
 from pathlib import Path
 
 import yaml
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
@@ -29,7 +31,8 @@ def _truthy(value: str) -> bool:
 
 def _nodes(context):
     from gtmbmf_ros.core.params_file import read_params_file
-    from gtmbmf_ros.launch import MAX_PAIRS, for_node, node_block, pair_namespaces, pair_seeds
+    from gtmbmf_ros.launch import (MAX_PAIRS, for_node, node_block, pair_namespaces, pair_seeds,
+                                   realtime_learner)
 
     params = LaunchConfiguration("params_file").perform(context)
     record = _truthy(LaunchConfiguration("record").perform(context))
@@ -50,14 +53,17 @@ def _nodes(context):
                     namespace=ns or None, parameters=[params, extra] if extra else [params],
                     remappings=remappings or [], output="screen", emulate_tty=True)
 
-    actions = []
+    learner, note = realtime_learner(doc, {}, params)
+    actions = [LogInfo(msg=f"train.launch.py: {note}")] if note else []
     if record:
         for ns in namespaces:
             bags = str(Path("bags") / ns.strip("/")) if ns else "bags"
             remap = [("/clock", f"{ns}/clock"), ("learner_status", "/learner_status")] \
                 if ns else []
             actions.append(node("recorder", ns, {"record_dir": bags}, remap))
-    actions.append(node("learner", values={"sources": namespaces} if pairs > 1 else {}))
+    if pairs > 1:
+        learner["sources"] = namespaces
+    actions.append(node("learner", values=learner))
     if evaluator:     # off-robot evaluation (docs/realtime.md); with N pairs it follows /env0
         ns = namespaces[0]
         actions.append(node("evaluator", ns, node_block(doc, "evaluator") if ns else {},

@@ -108,7 +108,7 @@ def test_set_values_are_routed_to_their_node(tmp_path):
     assert params("policy") == {"explore": False}
     learner = params("learner")
     assert learner == {"weights_every": 3, "seed": 2, "horizon": 3, "actor_lr": 1.0,
-                       "out_dir": str(tmp_path)}
+                       "out_dir": str(tmp_path), "decoupled": True}     # the sim: real time
     assert "actor_lr:=1.0" in plan["learner"]      # ROS reads 1 as an integer: sent as 1.0
 
 
@@ -145,3 +145,54 @@ def test_exit_status_says_which_node_ended_the_run():
     assert launch.exit_status(("sim", -9)) == (1, "sim exited with -9")
     assert launch.exit_status(("policy", 0)) == (1, "policy exited with 0")
     assert launch.exit_status(None) == (130, "stopped by a signal")
+
+
+def _learner_params(cmd: list[str]) -> dict:
+    return {cmd[i + 1].split(":=")[0]: yaml.safe_load(cmd[i + 1].split(":=", 1)[1])
+            for i, a in enumerate(cmd) if a == "-p"}
+
+
+def _dry_run_learner(tmp_path, *argv):
+    r = _launch("--dry-run", "--out", tmp_path / "run", *argv)
+    assert r.returncode == 0, r.stdout + r.stderr
+    blocks = dict(b.split("\n", 1) for b in r.stdout.strip().split("# ")[1:])
+    return _learner_params(shlex.split(blocks["learner"])), r.stderr.strip().splitlines()
+
+
+REALTIME = [
+    # (case, argv, learner's decoupled on the command line, the line on stderr or None)
+    ("lockstep run: unchanged", lambda t: [], None, None),
+    ("--set lockstep=false", lambda t: ["--set", "lockstep=false"], True,
+     "the sim runs in real time (lockstep: false): the learner runs decoupled"),
+    ("/sim block", lambda t: ["--params-file", _params(t, sim={"lockstep": False})], True,
+     "the learner runs decoupled (decoupled:=true; set decoupled to choose)"),
+    ("/sim block, 2 pairs", lambda t: ["--params-file", _params(t, sim={"lockstep": False}),
+                                       "--pairs", "2"], True, "the learner runs decoupled"),
+    ("--set lockstep=true beats the file", lambda t: [
+        "--params-file", _params(t, sim={"lockstep": False}), "--set", "lockstep=true"],
+     None, None),
+    ("decoupled false by --set", lambda t: ["--set", "lockstep=false", "--set",
+                                            "decoupled=false"], False,
+     "warning: the sim runs in real time (lockstep: false) but the learner is not decoupled "
+     "(--set decoupled=false)"),
+    ("decoupled false in /learner", lambda t: ["--params-file", _params(
+        t, sim={"lockstep": False}, learner={"decoupled": False})], None,
+     "is not decoupled (decoupled: false under /learner in "),
+    ("decoupled true in /learner", lambda t: ["--params-file", _params(
+        t, sim={"lockstep": False}, learner={"decoupled": True})], None, None),
+    ("the shipped real-time file", lambda t: ["--params-file",
+                                              ROOT / "config" / "pendulum_realtime.yaml"],
+     None, None),
+]
+
+
+@pytest.mark.parametrize("argv,decoupled,line", [c[1:] for c in REALTIME],
+                         ids=[c[0] for c in REALTIME])
+def test_a_realtime_sim_implies_a_decoupled_learner(tmp_path, argv, decoupled, line):
+    learner, err = _dry_run_learner(tmp_path, *argv(tmp_path))
+    assert learner.get("decoupled") == decoupled, learner
+    if line is None:
+        assert err == []
+    else:
+        assert len(err) == 1 and line in err[0] and err[0].startswith("gtmbmf_ros.launch: "), \
+            err

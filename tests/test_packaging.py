@@ -448,6 +448,7 @@ def _fake_launch_modules(monkeypatch):
     mods = {
         "launch": {"LaunchDescription": type("LaunchDescription", (Rec,), {})},
         "launch.actions": {"DeclareLaunchArgument": type("DeclareLaunchArgument", (Rec,), {}),
+                           "LogInfo": type("LogInfo", (Rec,), {}),
                            "OpaqueFunction": type("OpaqueFunction", (Rec,), {})},
         "launch.substitutions": {"LaunchConfiguration": LaunchConfiguration,
                                  "PathJoinSubstitution": type("PathJoinSubstitution", (Rec,), {})},
@@ -520,3 +521,42 @@ def test_ros_launch_file_pairs(monkeypatch, tmp_path):
         assert f"policy_seed:={pol['policy_seed']}" in plan[f"policy{ns}"]
         assert by[("recorder", ns)][1] == [("/clock", f"{ns}/clock"),
                                           ("learner_status", "/learner_status")]
+
+
+def test_ros_launch_file_realtime_sim_decouples_the_learner(monkeypatch, tmp_path):
+    """The launch file and the plain launcher agree: a real-time sim and no `decoupled` in
+    the file give the learner decoupled: true and a note; decoupled: false is kept, warned."""
+    import runpy
+
+    import yaml
+
+    from gtmbmf_ros import launch as plain
+
+    _fake_launch_modules(monkeypatch)
+    mod = runpy.run_path(str(ROOT / "launch" / "train.launch.py"))
+    opaque = next(e for e in mod["generate_launch_description"]().args[0]
+                  if type(e).__name__ == "OpaqueFunction")
+    doc = yaml.safe_load((ROOT / "config" / "pendulum.yaml").read_text())
+
+    def run(pairs: int, **blocks):
+        path = tmp_path / f"params{len(list(tmp_path.iterdir()))}.yaml"
+        path.write_text(yaml.safe_dump({**doc, **{f"/{n}": {"ros__parameters": v}
+                                                  for n, v in blocks.items()}}))
+        out = opaque.kw["function"]({"params_file": str(path), "record": "false",
+                                     "pairs": str(pairs), "evaluator": "false"})
+        notes = [a.kw["msg"] for a in out if type(a).__name__ == "LogInfo"]
+        learner = next(a for a in out if type(a).__name__ == "Node"
+                       and a.kw["executable"] == "learner")
+        extra = learner.kw["parameters"][1:]
+        cmd = dict(plain.plan_graph(path, {}, pairs))["learner"]
+        return (extra[0] if extra else {}), notes, cmd
+
+    for pairs in (1, 2):
+        extra, notes, cmd = run(pairs, sim={"lockstep": False})
+        assert extra.get("decoupled") is True and "decoupled:=true" in cmd
+        assert len(notes) == 1 and "the learner runs decoupled" in notes[0], notes
+    extra, notes, cmd = run(1, sim={"lockstep": False}, learner={"decoupled": False})
+    assert "decoupled" not in extra and not any("decoupled" in a for a in cmd)
+    assert len(notes) == 1 and "warning:" in notes[0] and "is not decoupled" in notes[0]
+    extra, notes, cmd = run(1)                                  # lockstep: unchanged
+    assert extra == {} and notes == [] and not any("decoupled" in a for a in cmd)
