@@ -23,7 +23,7 @@
 
 /sim:
   ros__parameters:
-    lockstep: false             # the robot does not wait for the learner
+    lockstep: false             # real time: the robot steps whatever the learner does
     control_rate: 50.0          # Hz, zero-order hold between commands
 /evaluator:
   ros__parameters:
