@@ -39,7 +39,8 @@ def run_returns(run: Path, episodes: int, seed_base: int) -> tuple[str, int, np.
     env = make_env(cfg.trainer.env_id, seed=seed_base)
     agent = Agent(*env_spaces(env), cfg, seed=cfg.trainer.seed)
     agent.load_state_dict(payload["agent"])
-    returns = episode_returns(lambda o: agent.act(o, explore=False), env, episodes, seed_base)
+    returns = episode_returns(lambda o: agent.act(o, explore=False), env, episodes, seed_base,
+                             agent.start_episode)
     return cfg.schedule.algo, int(payload["agent"]["counters"]["env_steps"]), np.asarray(returns)
 
 

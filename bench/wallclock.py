@@ -84,7 +84,7 @@ def run_ours(method: str, seed: int, budget: int, episodes: int, out: Path,
         train.stop()
         ev.start()
         mean, std = evaluate(lambda o: agent.act(o, explore=False), tr.eval_env, episodes,
-                             seed + EVAL_SEED_OFFSET)
+                             seed + EVAL_SEED_OFFSET, agent.start_episode)
         ev.stop()
         rows.append({"episode": p.episode, "env_steps": p.env_steps,
                      "train_wall_s": round(train.wall, 3), "train_cpu_s": round(train.cpu, 3),

@@ -58,7 +58,8 @@ def test_valid_changes_take_effect_invalid_ones_are_refused(learner):
     assert (rows[-1]["stage"], rows[-1]["horizon"]) == ("2", "3")   # used, not reduced yet
 
     refused = {"horizon": 99, "batch_size": 0, "actor_lr": float("nan"),
-               "buffer_size": 10, "actor_hidden": [8], "algo": "ddpg"}
+               "buffer_size": 10, "actor_hidden": [8], "algo": "ddpg", "planner": "icem",
+               "plan_iterations": 0}
     before = get(probe, *refused, "stage")
     for name, value in refused.items():
         [r] = probe.set_params("/learner", {name: value})
@@ -73,6 +74,13 @@ def test_valid_changes_take_effect_invalid_ones_are_refused(learner):
     status = probe.wait_for(lambda: [s for s in probe.messages("learner_status")
                                      if int(s["refused_params"]) >= 1], 10, "status")
     assert status[-1]["horizon"] == "3"
+
+    # the planner is live too: an imitation episode labelled by CEM
+    r = probe.set_params_atomically("/learner", {"planner": "cem", "plan_iterations": 2})
+    assert r.successful, r.reason
+    feed.episode_of()
+    assert get(probe, "planner", "plan_iterations") == {"planner": "cem", "plan_iterations": 2}
+    assert proc.poll() is None
 
     [r] = probe.set_params("/learner", {"reduce_every": 1})         # E_rd live
     assert r.successful, r.reason

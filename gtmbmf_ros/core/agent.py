@@ -19,7 +19,7 @@ from .config import Config, spec_by_name
 from .device import resolve_device
 from .model_learning import model_step, refresh_normalizers
 from .networks import Actor, Critic, WorldModel
-from .planner import PlannerSettings, PlanResult, plan
+from .planner import PlannerSettings, PlanResult, plan, shift_plan
 from .replay_buffer import ReplayBuffer
 from .schedule import PRETRAIN, Schedule
 
@@ -64,6 +64,8 @@ class Agent:
         self.last_losses: dict[str, float] = {}
         self._labels: tuple[torch.Tensor, torch.Tensor] | None = None   # plan_every sharing
         self._label_uses = 0
+        # cem/mppi acting: the previous env step's final mean, warm-starting the next step
+        self._warm: torch.Tensor | None = None
 
     # -- acting --------------------------------------------------------------------------
     @property
@@ -85,7 +87,7 @@ class Agent:
             return self.random_action()
         s = torch.as_tensor(obs, dtype=torch.float32, device=self.device).unsqueeze(0)
         if self.algorithm.acts_with_planner:
-            a = self.plan(s).action[0]
+            a = self._plan_to_act(s)
         else:
             a = self.actor(s)[0]
         a = a.cpu().numpy()
@@ -98,12 +100,28 @@ class Agent:
         noise = self.rng.normal(0.0, self.cfg.learn.exploration_noise, a.shape) * half
         return np.clip(a + noise, self.low.numpy(), self.high.numpy()).astype(np.float32)
 
-    def plan(self, states: torch.Tensor) -> PlanResult:
+    def plan(self, states: torch.Tensor, warm: torch.Tensor | None = None) -> PlanResult:
         """The planner at the live horizon and planner settings."""
         settings = PlannerSettings.from_config(self.cfg, self.schedule.horizon, self.low,
                                                self.high)
         return plan(states, settings, self.model, self.actor, self.actor_t, self.critic_t,
-                    self.gen)
+                    self.gen, warm)
+
+    def _plan_to_act(self, s: torch.Tensor) -> torch.Tensor:
+        """The planner's action for the one state the env is in, warm-started (cem/mppi with
+        plan_warm_start) from the previous step's plan of this episode, shifted by one step."""
+        pc = self.cfg.planner
+        keep = pc.planner != "random" and pc.plan_warm_start
+        warm = None
+        if keep and self._warm is not None:
+            warm = shift_plan(self._warm, self.schedule.horizon)
+        out = self.plan(s, warm)
+        self._warm = out.mean if keep else None
+        return out.action[0]
+
+    def start_episode(self) -> None:
+        """The env was reset: a plan kept from the last episode no longer applies."""
+        self._warm = None
 
     # -- learning ------------------------------------------------------------------------
     def observe(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
@@ -173,6 +191,7 @@ class Agent:
         return self._labels
 
     def end_episode(self) -> None:
+        self._warm = None
         self.schedule.end_episode(self.env_steps)
 
     # -- live changes --------------------------------------------------------------------

@@ -39,6 +39,7 @@ def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = Non
 ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
 PLAN_SAMPLING = ("uniform", "policy", "mixed")
 PLAN_PRECISION = ("exact", "fast")
+PLANNERS = ("random", "cem", "mppi")
 DEVICE_FORMS = "auto, cpu, cuda or cuda:N"
 
 
@@ -98,7 +99,15 @@ class LearnConfig:
 
 @dataclass
 class PlannerConfig:
-    """Random-shooting MPC (stage 2 labels, pure-MPC control)."""
+    """The MPC planner (stage 2 labels, pure-MPC control): random shooting, CEM or MPPI."""
+
+    planner: str = knob("random", "random: the paper's random shooting (K sequences, the best "
+                        "first action); cem / mppi (beyond the paper, after TD-MPC2): "
+                        "plan_iterations rounds sharing the same K model rollouts, each refitting "
+                        "a Gaussian over action sequences to its elites (cem: their plain mean; "
+                        "mppi: weighted by exp(score / temperature)), the first round drawn as "
+                        "random shooting draws, the label the best sequence scored in any round.",
+                        choices=PLANNERS)
 
     num_samples: int = knob(20, "K: action sequences sampled per start state (paper: 20).",
                             1, 100_000)
@@ -114,6 +123,28 @@ class PlannerConfig:
                               choices=PLAN_SAMPLING)
     plan_noise: float = knob(0.3, "plan_sampling=policy/mixed: perturbation std as a "
                              "fraction of the half action range.", 0.0, 10.0)
+    plan_iterations: int = knob(4, "cem/mppi: rounds per planner call (at most K). Each round "
+                                "scores K // plan_iterations sequences (the first also the "
+                                "remainder): every planner scores exactly K per start state.",
+                                1, 64)
+    plan_elite_frac: float = knob(0.125, "cem/mppi: the best fraction of a round's sequences "
+                                  "that the next round's Gaussian is fitted to (at least one; "
+                                  "TD-MPC2: 64 of 512).", 0.001, 1.0)
+    plan_temperature: float = knob(0.5, "mppi: elite weights exp((score - best) / (T x the "
+                                   "elite scores' std)): in units of the elites' spread, so "
+                                   "one T fits any reward scale; small T: the best elite, "
+                                   "large T: the plain CEM mean.", 0.001, 1000.0)
+    plan_std: float = knob(0.5, "cem/mppi: the Gaussian's std at a warm start and the upper "
+                           "bound of every refitted std, as a fraction of the half action "
+                           "range.", 0.001, 10.0)
+    plan_min_std: float = knob(0.05, "cem/mppi: lower bound of a refitted std (fraction of the "
+                               "half action range; plan_std wins if smaller), so a round "
+                               "never collapses onto one sequence.", 0.0, 10.0)
+    plan_warm_start: bool = knob(True, "cem/mppi acting (algo mpc): start each env step from "
+                                 "the previous step's final mean, shifted by one step (the "
+                                 "last action repeated), as TD-MPC2 does; reset at every "
+                                 "episode start. Imitation labels on replay states never "
+                                 "warm-start (no previous plan exists for a sampled state).")
     plan_batch: int = knob(0, "Start states labelled per imitation update (0: the whole "
                            "minibatch).", 0, 65536)
     plan_every: int = knob(1, "Imitation: one planner call labels this many consecutive "

@@ -1,7 +1,8 @@
-"""Random-shooting MPC with the target value as terminal reward (the paper's problem (2)).
+"""MPC with the target value as terminal reward (the paper's problem (2)): random shooting,
+CEM and MPPI.
 
 The planner scores K sampled action sequences of horizon H for a whole batch of start states
-in one chain of tensor ops (the only Python loop runs over the H time steps):
+in one chain of tensor ops (the only Python loops run over the H time steps and the rounds):
 
     score = sum_{t<H} gamma^t r_hat(s_t, a_t) + gamma^H Q'(s_H, mu'(s_H))
 
@@ -9,6 +10,15 @@ and returns the first action of the best sequence for each start state. The roll
 terminal value come from ``rollout.imagine`` (shared with the MVE target); this module only
 samples sequences and picks the best. Every tensor it creates lives on the device of the
 start states.
+
+``random`` (the paper) draws all K sequences at once. ``cem`` and ``mppi`` (after TD-MPC2's
+planner) spend the same K scored sequences in ``iterations`` rounds: the first round draws as
+random shooting does (or, warm-started, around the previous env step's shifted plan), each
+later round draws from a per-state diagonal Gaussian over the H x A sequence refitted to the
+previous round's elites (cem: their mean and std; mppi: weighted by exp(score / temperature)),
+its mean always scored as sample 0. The label is the best sequence scored in any round, so
+one round is random shooting itself and more rounds can only move samples, never add model
+evaluations.
 """
 from __future__ import annotations
 
@@ -17,7 +27,7 @@ from typing import Sequence
 
 import torch
 
-from .config import PLAN_PRECISION, PLAN_SAMPLING, Config
+from .config import PLAN_PRECISION, PLAN_SAMPLING, PLANNERS, Config
 from .networks import Actor, Critic, StateValue, WorldModel
 from .rollout import imagine, imagine_fast, policy_actions
 
@@ -34,7 +44,8 @@ class PlannerSettings:
     the weights (``WorldModel.feature_major``): the same scores up to float rounding, so a
     label can differ from ``"exact"`` (the reference, reproducible to the bit) only between
     sequences whose scores tie to about 1e-6. ``keep_samples`` returns every sequence and
-    score (tests, diagnostics).
+    score (tests, diagnostics). ``method`` and the fields after it: see the module docstring
+    and ``PlannerConfig`` (``elite_frac``, ``std`` and ``min_std`` as there).
     """
 
     horizon: int
@@ -48,6 +59,12 @@ class PlannerSettings:
     noise: float = 0.3
     precision: str = "exact"
     keep_samples: bool = False
+    method: str = "random"
+    iterations: int = 4
+    elite_frac: float = 0.125
+    temperature: float = 0.5
+    std: float = 0.5
+    min_std: float = 0.05
 
     def __post_init__(self) -> None:
         # the box may come as tensors or arrays; stored as floats so settings stay plain data
@@ -57,6 +74,12 @@ class PlannerSettings:
             raise ValueError(f"unknown planner sampling {self.sampling!r}")
         if self.precision not in PLAN_PRECISION:
             raise ValueError(f"unknown planner precision {self.precision!r}")
+        if self.method not in PLANNERS:
+            raise ValueError(f"unknown planner {self.method!r}")
+        if self.iterations < 1 or not 0.0 < self.elite_frac <= 1.0 or self.temperature <= 0 \
+                or self.std <= 0 or self.min_std < 0:
+            raise ValueError("planner needs iterations >= 1, 0 < elite_frac <= 1, "
+                             "temperature > 0, std > 0 and min_std >= 0")
         if self.horizon < 0 or self.num_samples < 1:
             raise ValueError(f"planner needs horizon >= 0 and num_samples >= 1, got "
                              f"{self.horizon} and {self.num_samples}")
@@ -70,18 +93,34 @@ class PlannerSettings:
         return cls(horizon=horizon, num_samples=p.num_samples, gamma=cfg.learn.gamma,
                    action_low=action_low, action_high=action_high,
                    terminal_value=p.terminal_value, include_policy=p.include_policy,
-                   sampling=p.plan_sampling, noise=p.plan_noise, precision=p.plan_precision)
+                   sampling=p.plan_sampling, noise=p.plan_noise, precision=p.plan_precision,
+                   method=p.planner, iterations=p.plan_iterations,
+                   elite_frac=p.plan_elite_frac, temperature=p.plan_temperature,
+                   std=p.plan_std, min_std=p.plan_min_std)
+
+    @property
+    def rounds(self) -> tuple[int, ...]:
+        """Sequences scored in each round: K in total (cem/mppi: the first round also takes
+        the remainder of K // iterations; never more rounds than K)."""
+        if self.method == "random":
+            return (self.num_samples,)
+        n = min(self.iterations, self.num_samples)
+        per = self.num_samples // n
+        return (self.num_samples - per * (n - 1),) + (per,) * (n - 1)
 
 
 @dataclass
 class PlanResult:
     """Planner output for B start states: the best first ``action`` [B, A] and its
-    ``best_score`` [B]; with ``keep_samples``, ``scores`` [B, K] and ``sequences`` [B, K, H, A]."""
+    ``best_score`` [B]; with ``keep_samples``, ``scores`` [B, K] and ``sequences`` [B, K, H, A]
+    (cem/mppi: every round's, in order); cem/mppi: ``mean`` [B, H, A], the Gaussian's mean
+    after the last round (what the next env step warm-starts from, see ``shift_plan``)."""
 
     action: torch.Tensor
     best_score: torch.Tensor
     scores: torch.Tensor | None = None
     sequences: torch.Tensor | None = None
+    mean: torch.Tensor | None = None
 
 
 def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: torch.Tensor,
@@ -127,35 +166,124 @@ def perturb_sequence(base: torch.Tensor, k: int, noise: float, low: torch.Tensor
     return torch.maximum(torch.minimum(base + eps, high), low)
 
 
+def shift_plan(mean: torch.Tensor, horizon: int) -> torch.Tensor | None:
+    """The previous env step's plan [B, H', A] advanced by one step for a plan of ``horizon``:
+    its first action (executed) dropped, the last one repeated to fill (or the tail cut when
+    H shrank). None when nothing is left (H' = 1, or H = 0)."""
+    rest = mean[:, 1:]
+    if rest.shape[1] == 0 or horizon == 0:
+        return None
+    if rest.shape[1] >= horizon:
+        return rest[:, :horizon]
+    return torch.cat([rest, rest[:, -1:].expand(-1, horizon - rest.shape[1], -1)], 1)
+
+
+def gaussian_sequences(mean: torch.Tensor, std: torch.Tensor, k: int, low: torch.Tensor,
+                       high: torch.Tensor, generator: torch.Generator | None = None
+                       ) -> torch.Tensor:
+    """K draws [B, K, H, A] from per-state diagonal Gaussians (``mean``, ``std`` [B, H, A]),
+    clipped to the action box; sample 0 is the mean itself."""
+    eps = torch.randn(mean.shape[0], k, *mean.shape[1:], generator=generator,
+                      device=mean.device) * std.unsqueeze(1)
+    eps[:, 0] = 0.0
+    return torch.maximum(torch.minimum(mean.unsqueeze(1) + eps, high), low)
+
+
+def refit(sequences: torch.Tensor, scores: torch.Tensor, settings: PlannerSettings,
+          min_std: torch.Tensor, max_std: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The next round's Gaussian (mean, std [B, H, A]) from one round's sequences
+    [B, k, H, A] and scores [B, k]: the best ``elite_frac`` of them (at least one), equally
+    weighted (cem) or by exp((score - best) / (temperature x std of the elite scores)) (mppi);
+    the std clamped to [min_std, max_std] (max_std wins if smaller)."""
+    b, k, horizon, a_dim = sequences.shape
+    e = min(k, max(1, round(settings.elite_frac * k)))
+    top, idx = scores.topk(e, dim=1)
+    elites = sequences.gather(1, idx[:, :, None, None].expand(b, e, horizon, a_dim))
+    if settings.method == "mppi":
+        spread = top.std(1, unbiased=False, keepdim=True) * settings.temperature
+        w = torch.softmax((top - top[:, :1]) / spread.clamp_min(1e-12), 1)
+    else:
+        w = torch.full_like(top, 1.0 / e)
+    w = w[:, :, None, None]
+    mean = (w * elites).sum(1)
+    std = (w * (elites - mean.unsqueeze(1)) ** 2).sum(1).sqrt()
+    return mean, torch.minimum(torch.maximum(std, min_std), max_std)
+
+
+def first_sequences(states: torch.Tensor, settings: PlannerSettings, k: int, model: WorldModel,
+                    actor: Actor, actor_t: Actor, low: torch.Tensor, high: torch.Tensor,
+                    generator: torch.Generator | None = None) -> torch.Tensor:
+    """Random shooting's K sequences [B, K, H, A] under ``settings.sampling``."""
+    st, n = settings, states.shape[0]
+    if st.sampling in ("policy", "mixed"):
+        local = k if st.sampling == "policy" else max(1, k // 2)
+        seqs = perturb_sequence(policy_sequence(states, st.horizon, model, actor), local,
+                                st.noise, low, high, generator)
+        if local < k:
+            seqs = torch.cat([seqs, sample_sequences(n, k - local, st.horizon,
+                                                     low, high, generator)], 1)
+    else:
+        seqs = sample_sequences(n, k, st.horizon, low, high, generator)
+        if st.include_policy:
+            seqs[:, :1] = policy_sequence(states, st.horizon, model, actor_t)
+    return seqs
+
+
 @torch.no_grad()
 def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, actor: Actor,
-         actor_t: Actor, critic_t: Critic,
-         generator: torch.Generator | None = None) -> PlanResult:
+         actor_t: Actor, critic_t: Critic, generator: torch.Generator | None = None,
+         warm: torch.Tensor | None = None) -> PlanResult:
     """Best first action per start state. H = 0 returns mu(s) exactly (plain DDPG).
 
     Policy-centred sampling perturbs the online actor mu, so each label is a local improvement
     of mu itself (centring on the lagging mu' would pull mu back towards mu'); the terminal
     value is the target pair's Q'(s, mu'(s)). ``generator`` must live on the states' device.
+    ``warm`` [B, H, A] (cem/mppi; ``shift_plan`` of the previous step's ``mean``): the first
+    round is drawn around it with std ``settings.std`` instead of as random shooting draws.
     """
     st, n = settings, states.shape[0]
     if st.horizon == 0:
         return PlanResult(actor(states), torch.full((n,), float("nan"), device=states.device))
     low = torch.tensor(st.action_low, dtype=states.dtype, device=states.device)
     high = torch.tensor(st.action_high, dtype=states.dtype, device=states.device)
-    if st.sampling in ("policy", "mixed"):
-        local = st.num_samples if st.sampling == "policy" else max(1, st.num_samples // 2)
-        seqs = perturb_sequence(policy_sequence(states, st.horizon, model, actor), local,
-                                st.noise, low, high, generator)
-        if local < st.num_samples:
-            seqs = torch.cat([seqs, sample_sequences(n, st.num_samples - local, st.horizon,
-                                                     low, high, generator)], 1)
-    else:
-        seqs = sample_sequences(n, st.num_samples, st.horizon, low, high, generator)
-        if st.include_policy:
-            seqs[:, :1] = policy_sequence(states, st.horizon, model, actor_t)
     value = StateValue(actor_t, critic_t) if st.terminal_value else None
-    scores = score_sequences(states, seqs, model, st.gamma, value, st.precision == "fast")
+    fast = st.precision == "fast"
+    if st.method != "random":
+        return _iterate(states, st, model, actor, actor_t, value, low, high, generator, warm)
+    seqs = first_sequences(states, st, st.num_samples, model, actor, actor_t, low, high,
+                           generator)
+    scores = score_sequences(states, seqs, model, st.gamma, value, fast)
     best_score, best = scores.max(1)
     action = seqs[torch.arange(n, device=states.device), best, 0]
     return PlanResult(action, best_score, scores if st.keep_samples else None,
                       seqs if st.keep_samples else None)
+
+
+def _iterate(states: torch.Tensor, st: PlannerSettings, model: WorldModel, actor: Actor,
+             actor_t: Actor, value: StateValue | None, low: torch.Tensor, high: torch.Tensor,
+             generator: torch.Generator | None, warm: torch.Tensor | None) -> PlanResult:
+    """cem / mppi: ``st.rounds`` rounds, each refitting the Gaussian to its elites."""
+    n, a_dim = states.shape[0], low.shape[0]
+    half = ((high - low) / 2).expand(n, st.horizon, a_dim)
+    max_std, min_std = half * st.std, half * st.min_std
+    all_seqs, all_scores = [], []
+    mean = std = None
+    for i, k in enumerate(st.rounds):
+        if i > 0:
+            seqs = gaussian_sequences(mean, std, k, low, high, generator)
+        elif warm is not None:
+            if warm.shape != (n, st.horizon, a_dim):
+                raise ValueError(f"warm start plan of shape {tuple(warm.shape)}, expected "
+                                 f"{(n, st.horizon, a_dim)}")
+            seqs = gaussian_sequences(warm, max_std, k, low, high, generator)
+        else:
+            seqs = first_sequences(states, st, k, model, actor, actor_t, low, high, generator)
+        scores = score_sequences(states, seqs, model, st.gamma, value, st.precision == "fast")
+        all_seqs.append(seqs)
+        all_scores.append(scores)
+        mean, std = refit(seqs, scores, st, min_std, max_std)
+    seqs, scores = torch.cat(all_seqs, 1), torch.cat(all_scores, 1)
+    best_score, best = scores.max(1)
+    action = seqs[torch.arange(n, device=states.device), best, 0]
+    return PlanResult(action, best_score, scores if st.keep_samples else None,
+                      seqs if st.keep_samples else None, mean)

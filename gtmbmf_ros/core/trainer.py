@@ -31,11 +31,14 @@ from .session import (DEFAULT_SOURCE, Due, PrintLog, Session, SessionError, Tran
 
 
 def episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int,
-                    seed: int) -> list[float]:
-    """Returns of ``episodes`` episodes of ``policy``, reset with seeds ``seed + i``."""
+                    seed: int, on_reset: Callable[[], None] | None = None) -> list[float]:
+    """Returns of ``episodes`` episodes of ``policy``, reset with seeds ``seed + i``;
+    ``on_reset`` (e.g. ``Agent.start_episode``) is called after every reset."""
     returns = []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
+        if on_reset is not None:
+            on_reset()
         done, total = False, 0.0
         while not done:
             obs, r, term, trunc, _ = env.step(policy(obs))
@@ -46,9 +49,9 @@ def episode_returns(policy: Callable[[np.ndarray], np.ndarray], env, episodes: i
 
 
 def evaluate(policy: Callable[[np.ndarray], np.ndarray], env, episodes: int,
-             seed: int) -> tuple[float, float]:
+             seed: int, on_reset: Callable[[], None] | None = None) -> tuple[float, float]:
     """Mean and std of deterministic returns over ``episodes`` seeded resets."""
-    returns = episode_returns(policy, env, episodes, seed)
+    returns = episode_returns(policy, env, episodes, seed, on_reset)
     return float(np.mean(returns)), float(np.std(returns))
 
 
@@ -94,6 +97,7 @@ class Trainer:
         env = self.eval_env if ep.eval else self.env
         left = s.plan().steps_left()
         obs, _ = env.reset(seed=ep.seed)
+        agent.start_episode()
         step, done = 0, False
         while not done:
             action = agent.act(obs, explore=not ep.eval)
