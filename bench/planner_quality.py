@@ -2,7 +2,7 @@
 
     nice -n 19 .venv/bin/python bench/planner_quality.py [--run runs/bench_planner_agent]
         [--train-steps 800] [--horizons 10,5,2] [--k 128] [--ref-k 16384] [--states 32]
-        [--reps 2] [--planners random,cem:2,cem:4,mppi:4,cem:4:0.25,mppi:4:0.25]
+        [--reps 2] [--planners random,cem:4,cem:8,mppi:2,mppi:4,mppi:8,mppi:4:0.25]
 
 On a trained pendulum agent (``--run``'s checkpoint.pt; trained here first with the shipped
 config for ``--train-steps`` env steps if there is none) and ``--states`` start states drawn
@@ -26,11 +26,11 @@ timed.
 from __future__ import annotations
 
 import argparse
-import statistics
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -85,7 +85,7 @@ def main() -> None:
     ap.add_argument("--ref-k", type=int, default=16384)
     ap.add_argument("--states", type=int, default=24)
     ap.add_argument("--reps", type=int, default=2)
-    ap.add_argument("--planners", default="random,cem:2,cem:4,mppi:4,cem:4:0.25,mppi:4:0.25")
+    ap.add_argument("--planners", default="random,cem:4,cem:8,mppi:2,mppi:4,mppi:8,mppi:4:0.25")
     args = ap.parse_args()
     torch.set_num_threads(1)
     agent = trained_agent(Path(args.run), args.train_steps)
@@ -105,12 +105,15 @@ def main() -> None:
     for horizon in (int(h) for h in args.horizons.split(",")):
         base = PlannerSettings.from_config(agent.cfg, horizon, agent.low, agent.high)
         gaps = {p: ([], []) for p in planners}
+        ref_stats = []
         for rep in range(args.reps):
             gen = torch.Generator().manual_seed(1000 + rep)
             ref_st = PlannerSettings(**{**base.__dict__, "num_samples": args.ref_k})
             ref_seqs = first_sequences(states, ref_st, args.ref_k, agent.model, agent.actor,
                                        agent.actor_t, agent.low, agent.high, gen)
-            ref_best = score_sequences(states, ref_seqs, agent.model, base.gamma, value).amax(1)
+            ref_scores = score_sequences(states, ref_seqs, agent.model, base.gamma, value)
+            ref_best = ref_scores.amax(1)
+            ref_stats.append((float(ref_best.mean()), float(ref_scores.std(1).mean())))
             for method, rounds, frac in planners:
                 st = PlannerSettings(**{**base.__dict__, "num_samples": args.k,
                                         "method": method, "iterations": rounds,
@@ -123,6 +126,9 @@ def main() -> None:
                 key = (method, rounds, frac)
                 gaps[key][0].append(ref_best - out.best_score)
                 gaps[key][1].append(ref_best - torch.maximum(cond, out.best_score))
+        print(f"H {horizon}: the reference's best score {np.mean([r[0] for r in ref_stats]):.2f}"
+              f" (mean over states); its {args.ref_k} scores' std per state "
+              f"{np.mean([r[1] for r in ref_stats]):.2f}", flush=True)
         rs = next((p for p in planners if p[0] == "random"), None)
         rs_action = torch.cat(gaps[rs][1]) if rs else None
         for p in planners:
