@@ -19,6 +19,11 @@ smaller is better, below 0: better than the large search):
   planner's first action (the label): its own sequence, or the reference's sequences with
   their first action replaced by it. What the actor is taught is the first action only.
 
+``--act-episodes N`` also acts with each planner (as ``algo: mpc`` does: one planner call
+per env step, cem/mppi both warm-started from the previous step's shifted plan and cold) for N
+seeded pendulum episodes at the agent's live H and K, and prints the
+returns: the model and value's quality as a controller, not a training run.
+
 ``vs RS`` is the share of (state, rep) pairs whose action gap is below / above random
 shooting's on the same state and rep (the rest tie). Machine load does not enter: nothing is
 timed.
@@ -42,7 +47,7 @@ from gtmbmf_ros.core.config import from_dict  # noqa: E402
 from gtmbmf_ros.core.networks import StateValue  # noqa: E402
 from gtmbmf_ros.core.planner import (PlannerSettings, first_sequences, plan,  # noqa: E402
                                      score_sequences)
-from gtmbmf_ros.core.trainer import env_spaces  # noqa: E402
+from gtmbmf_ros.core.trainer import env_spaces, episode_returns  # noqa: E402
 from gtmbmf_ros.envs import make_env  # noqa: E402
 
 CONFIG = ROOT / "config" / "pendulum.yaml"
@@ -86,6 +91,8 @@ def main() -> None:
     ap.add_argument("--states", type=int, default=24)
     ap.add_argument("--reps", type=int, default=2)
     ap.add_argument("--planners", default="random,cem:4,cem:8,mppi:2,mppi:4,mppi:8,mppi:4:0.25")
+    ap.add_argument("--act-episodes", type=int, default=0)
+    ap.add_argument("--act-planners", default="random,cem:4,mppi:4,mppi:8")
     args = ap.parse_args()
     torch.set_num_threads(1)
     agent = trained_agent(Path(args.run), args.train_steps)
@@ -149,6 +156,32 @@ def main() -> None:
     for r in rows:
         print(f"| {r[0]} | {r[1]} | {r[2]} x H | {r[3]:.3f} ± {r[4]:.3f} | "
               f"{r[5]:.3f} ± {r[6]:.3f} | {r[7] or '-'} |")
+    if args.act_episodes:
+        acting = [parse_planner(p, pc.plan_elite_frac) for p in args.act_planners.split(",")]
+        act_with_planner(agent, acting, args.k, args.act_episodes)
+
+
+def act_with_planner(agent: Agent, planners: list[tuple[str, int, float]], k: int,
+                     episodes: int) -> None:
+    """Returns of planner-driven episodes (seeds 0..episodes-1), warm and cold for cem/mppi."""
+    pc = agent.cfg.planner
+    env = make_env(agent.cfg.trainer.env_id, seed=0)
+    print(f"\nacting with the planner at H {agent.schedule.horizon}, K {k}, {episodes} "
+          "episodes (seeds 0..): mean return ± sem", flush=True)
+    print("| planner | warm start | return |\n|---|---|---|")
+    for method, rounds, frac in planners:
+        for warm in ((False,) if method == "random" else (True, False)):
+            pc.planner, pc.plan_iterations, pc.plan_elite_frac = method, rounds, frac
+            pc.num_samples, pc.plan_warm_start = k, warm
+            agent.gen.manual_seed(7)
+
+            def policy(o):
+                s = torch.as_tensor(o, dtype=torch.float32).unsqueeze(0)
+                return agent._plan_to_act(s).numpy()
+
+            rets = np.asarray(episode_returns(policy, env, episodes, 0, agent.start_episode))
+            print(f"| {label((method, rounds, frac), frac)} | {'yes' if warm else 'no'} | "
+                  f"{rets.mean():.1f} ± {rets.std() / len(rets) ** 0.5:.1f} |", flush=True)
 
 
 if __name__ == "__main__":
