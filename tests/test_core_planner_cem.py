@@ -226,3 +226,58 @@ def test_planner_knobs_are_live_and_reach_the_settings():
         PlannerSettings(3, 8, 0.9, LOW, HIGH, method="icem")
     with pytest.raises(ValueError, match="iterations >= 1"):
         PlannerSettings(3, 8, 0.9, LOW, HIGH, method="cem", iterations=0)
+
+
+class _CountingEnv:
+    """Three-step episodes; records the order of resets and steps."""
+
+    def __init__(self) -> None:
+        self.log, self.t = [], 0
+
+    def reset(self, seed=None):
+        self.log.append("reset")
+        self.t = 0
+        return np.zeros(OBS, np.float32), {}
+
+    def step(self, action):
+        self.log.append("step")
+        self.t += 1
+        return np.zeros(OBS, np.float32), 0.0, False, self.t >= 3, {}
+
+
+def test_evaluation_episodes_reset_the_warm_start_before_their_first_step():
+    from gtmbmf_ros.core.trainer import episode_returns
+    env, agent = _CountingEnv(), _mpc_agent("mppi")
+    starts = []
+
+    def on_reset():
+        starts.append(env.log[-1])
+        agent.start_episode()
+        assert agent._warm is None
+
+    def policy(o):
+        return agent.act(o, explore=False)
+
+    episode_returns(policy, env, 3, 0, on_reset)
+    assert starts == ["reset"] * 3 and env.log.count("step") == 9
+
+
+def test_the_trainer_runs_mpc_with_cem_warm_started(tmp_path):
+    from gtmbmf_ros.core.trainer import Trainer
+    cfg = Config()
+    over = {"algo": "mpc", "planner": "cem", "plan_iterations": 2, "num_samples": 8,
+            "horizon": 2, "total_steps": 60, "random_steps": 20, "learning_starts": 20,
+            "batch_size": 16, "actor_hidden": [16], "critic_hidden": [16],
+            "model_hidden": [16], "eval_every": 0, "checkpoint_every": 0}
+    for name, value in over.items():
+        cfg.set_flat(name, value)
+    trainer = Trainer(cfg, tmp_path, quiet=True)
+    resets, start = [], trainer.agent.start_episode
+    trainer.agent.start_episode = lambda: (resets.append(trainer.agent.env_steps), start())
+    warm_calls, plan_ = [], trainer.agent.plan
+    trainer.agent.plan = lambda s, warm=None: (warm_calls.append(warm is not None),
+                                               plan_(s, warm))[1]
+    trainer.train()
+    assert trainer.agent.env_steps == 60 and resets[:1] == [0]
+    assert len(warm_calls) >= 40 and not warm_calls[0] and all(warm_calls[-10:])
+    assert trainer.agent._warm is None          # the run's last episode ended

@@ -115,7 +115,9 @@ class Agent:
         warm = None
         if keep and self._warm is not None:
             warm = shift_plan(self._warm, self.schedule.horizon)
-        out = self.plan(s, warm)
+        # plan(states) alone when there is nothing to warm-start from: the one-argument call
+        # that wrappers of Agent.plan (spies, instrumented benches) are written for
+        out = self.plan(s) if warm is None else self.plan(s, warm)
         self._warm = out.mean if keep else None
         return out.action[0]
 
