@@ -105,10 +105,9 @@ class PlannerConfig:
                         "first action); cem / mppi (beyond the paper, after TD-MPC2): "
                         "plan_iterations rounds sharing the same K model rollouts, each refitting "
                         "a Gaussian over action sequences to its elites (cem: their plain mean; "
-                        "mppi: weighted by exp(score / temperature)), the first round drawn as "
+                        "mppi: weighted by score, plan_temperature), the first round drawn as "
                         "random shooting draws, the label the best sequence scored in any round.",
                         choices=PLANNERS)
-
     num_samples: int = knob(20, "K: action sequences sampled per start state (paper: 20).",
                             1, 100_000)
     terminal_value: bool = knob(True, "Add gamma^H Q'(s_H, mu'(s_H)) to each score (off: the "
