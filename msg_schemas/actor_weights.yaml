@@ -13,7 +13,10 @@ doc: >
     1. `version` (size 1): non-negative integer, increases with each publish.
     2. meta segments, label `meta/<key>:<kind>`; kind is `int` or `float`
        (size 1), `vec` (float vector) or `ivec` (integer vector). The actor needs
-       obs_dim:int, act_dim:int, hidden:ivec, act_low:vec, act_high:vec.
+       obs_dim:int, act_dim:int, hidden:ivec, act_low:vec, act_high:vec;
+       gaussian:int (optional, 0 or 1): 1 is SAC's squashed Gaussian actor, whose
+       last layer gives A means then A log stds (explore: sample it; evaluate:
+       the mean action).
     3. one segment per tensor, label `<name>:<d0>x<d1>...` (shape; `<name>:`
        for a 0-d tensor), size = product of the shape, row-major (C order).
        <name> matches [A-Za-z0-9_.]+ (torch state_dict keys).

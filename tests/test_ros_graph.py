@@ -60,3 +60,28 @@ def test_three_node_training_run(ros_env, probe, tmp_path):
     versions = [int(s["weights_version"]) for s in probe.messages("policy_status")]
     assert versions and versions[-1] > 1 and versions == sorted(versions), versions
     assert (tmp_path / "curve.png").exists()
+
+
+def test_three_node_sac_run(ros_env, probe, tmp_path):
+    """learner sac through the graph: the policy node takes SAC's Gaussian actor off the wire
+    (none refused) and acts with it through every stage and an evaluation."""
+    probe.listen("transition", DIMS)
+    probe.listen("policy_status", status=True)
+    procs = graph.start(ros_env, tmp_path, learner="sac", total_steps=600, horizon=1,
+                        eval_every=3, num_samples=8)
+    assert procs["learner"].wait(480) == 0, ros_env.all_output()
+    want = 600 + 2 * 200                                    # evals at 0 and 3 episodes
+    probe.wait_for(lambda: len(probe.messages("transition")) >= want, 60,
+                   f"the probe to hold the run's {want} transitions",
+                   seen=lambda: len(probe.messages("transition")))
+    rows = read_csv(tmp_path / "episodes.csv")
+    assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == [(1, 1), (2, 1), (3, 0)]
+    assert len(read_csv(tmp_path / "evals.csv")) == 2
+    ckpt = load_checkpoint(tmp_path / "checkpoint.pt")
+    assert ckpt["config"]["learn"]["learner"] == "sac" and "log_alpha" in ckpt["agent"]["sac"]
+    statuses = probe.messages("policy_status")
+    versions = [int(s["weights_version"]) for s in statuses]
+    assert versions and versions[-1] > 1, versions
+    refused = {k for s in statuses for k in s if k.startswith("dropped/actor_weights")}
+    assert not refused, refused
+    assert int(statuses[-1]["random_phase"]) == 0

@@ -13,12 +13,12 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from . import ddpg
-from .algos import algorithm
+from . import ddpg, sac
+from .algos import algorithm, learner_problem
 from .config import Config, spec_by_name
 from .device import resolve_device
 from .model_learning import model_step, refresh_normalizers
-from .networks import Actor, Critic, WorldModel
+from .networks import Actor, Critic, GaussianActor, SoftStateValue, WorldModel
 from .planner import PlannerSettings, PlanResult, plan
 from .replay_buffer import ReplayBuffer
 from .schedule import PRETRAIN, Schedule
@@ -38,6 +38,10 @@ class Agent:
                  cfg: Config, seed: int = 0, device: str | None = None) -> None:
         self.cfg, self.obs_dim, self.act_dim = cfg, obs_dim, act_dim
         self.algorithm = algorithm(cfg.schedule.algo)   # what to do in each stage
+        problem = learner_problem(cfg)
+        if problem:
+            raise ValueError(problem)
+        self.sac = cfg.learn.learner == "sac"
         self.device = resolve_device(cfg.trainer.device if device is None else device)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
@@ -47,15 +51,25 @@ class Agent:
         self.high = torch.as_tensor(act_high, dtype=torch.float32)
         m, lc = cfg.model, cfg.learn
         # built on the host, then moved: the same seed gives the same initial weights anywhere
-        self.actor = Actor(obs_dim, act_dim, m.actor_hidden, self.low, self.high).to(self.device)
-        self.critic = Critic(obs_dim, act_dim, m.critic_hidden, lc.twin_critic).to(self.device)
-        self.actor_t = copy.deepcopy(self.actor).requires_grad_(False)
+        actor_cls = GaussianActor if self.sac else Actor
+        self.actor = actor_cls(obs_dim, act_dim, m.actor_hidden, self.low,
+                               self.high).to(self.device)
+        self.critic = Critic(obs_dim, act_dim, m.critic_hidden,
+                             lc.twin_critic or self.sac).to(self.device)
+        # SAC has no target actor: where DDPG uses mu' (the planner's policy sequence), SAC
+        # uses the online pi's mean; the name stays so both share one code path
+        self.actor_t = self.actor if self.sac else copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_t = copy.deepcopy(self.critic).requires_grad_(False)
         self.model = WorldModel(obs_dim, act_dim, m.model_hidden,
                                 m.termination_head).to(self.device)
         self.opt_actor = ddpg.adam(self.actor.parameters(), lc.actor_lr)
         self.opt_critic = ddpg.adam(self.critic.parameters(), lc.critic_lr)
         self.opt_model = ddpg.adam(self.model.parameters(), lc.model_lr)
+        if self.sac:    # SAC's entropy coefficient, tuned at the actor's learning rate
+            self.log_alpha = torch.tensor(float(np.log(sac.INITIAL_ALPHA)), device=self.device,
+                                          requires_grad=True)
+            self.opt_alpha = ddpg.adam([self.log_alpha], lc.actor_lr)
+            self.target_entropy = sac.target_entropy(act_dim)
         self.buffer = ReplayBuffer(obs_dim, act_dim, lc.buffer_size)
         self.schedule = Schedule(cfg.schedule, max_horizon=int(spec_by_name()["horizon"].hi))
         self.env_steps = 0
@@ -86,12 +100,21 @@ class Agent:
         s = torch.as_tensor(obs, dtype=torch.float32, device=self.device).unsqueeze(0)
         if self.algorithm.acts_with_planner:
             a = self.plan(s).action[0]
+        elif self.sac and explore:      # SAC explores by sampling its policy
+            eps = torch.as_tensor(self.rng.standard_normal(self.act_dim), dtype=torch.float32,
+                                  device=self.device)
+            return self.actor.sample(s, eps.unsqueeze(0))[0][0].cpu().numpy().astype(np.float32)
         else:
             a = self.actor(s)[0]
         a = a.cpu().numpy()
         if explore:
             return self.add_noise(a)
         return a.astype(np.float32)
+
+    @property
+    def alpha(self) -> float:
+        """SAC's entropy coefficient now (NaN for ddpg)."""
+        return float(self.log_alpha.detach().exp()) if self.sac else float("nan")
 
     def add_noise(self, a: np.ndarray) -> np.ndarray:
         half = (self.high - self.low).numpy() / 2
@@ -102,8 +125,9 @@ class Agent:
         """The planner at the live horizon and planner settings."""
         settings = PlannerSettings.from_config(self.cfg, self.schedule.horizon, self.low,
                                                self.high)
+        value = SoftStateValue(self.actor, self.critic_t, self.alpha) if self.sac else None
         return plan(states, settings, self.model, self.actor, self.actor_t, self.critic_t,
-                    self.gen)
+                    self.gen, value=value)
 
     # -- learning ------------------------------------------------------------------------
     def observe(self, obs: np.ndarray, action: np.ndarray, reward: float, next_obs: np.ndarray,
@@ -139,6 +163,8 @@ class Agent:
         return losses
 
     def _actor_critic_step(self) -> dict[str, float]:
+        if self.sac:
+            return self._sac_step()
         lc = self.cfg.learn
         batch = self.buffer.sample(lc.batch_size, self.rng, self.device)
         if self.algorithm.critic_target == "mve":
@@ -158,6 +184,34 @@ class Agent:
         else:
             out["actor_loss"] = ddpg.dpg_step(self.actor, self.critic, self.opt_actor, batch.obs)
         ddpg.soft_update(self.actor_t, self.actor, lc.tau)
+        ddpg.soft_update(self.critic_t, self.critic, lc.tau)
+        return out
+
+    def _sac_step(self) -> dict[str, float]:
+        """SAC's update (SB3's order of the losses): the soft TD target at the alpha in force,
+        the critic, then every policy_delay-th critic step the actor (SAC's loss, or imitation
+        in stage 2), alpha and the critic's target. Stage 2 holds alpha: the actor's loss
+        there has no entropy term, so tuning alpha against an std nothing trains would only
+        drift it."""
+        lc = self.cfg.learn
+        batch = self.buffer.sample(lc.batch_size, self.rng, self.device)
+        alpha = self.alpha
+        target = sac.soft_td_target(batch, self.actor, self.critic_t, alpha, lc.gamma)
+        out = {"critic_loss": ddpg.critic_step(self.critic, self.opt_critic, batch, target)}
+        self.critic_steps += 1
+        if self.critic_steps % lc.policy_delay:
+            return out
+        if self.schedule.imitating:
+            states, labels = self._imitation_batch(batch)
+            out["imitation_loss"] = sac.imitation_step(self.actor, self.opt_actor, states,
+                                                       labels)
+        else:
+            out["actor_loss"], log_prob = sac.policy_step(self.actor, self.critic,
+                                                          self.opt_actor, batch.obs, alpha)
+            out["alpha_loss"] = sac.alpha_step(self.log_alpha, self.opt_alpha, log_prob,
+                                               self.target_entropy)
+            out["entropy"] = -log_prob.mean().item()
+        out["alpha"] = self.alpha
         ddpg.soft_update(self.critic_t, self.critic, lc.tau)
         return out
 
@@ -184,8 +238,16 @@ class Agent:
             raise ValueError(f"{name} is the schedule's state: set it with Session.set_params")
         self.cfg.set_flat(name, value)
         if name in LR_FIELDS:
-            for group in getattr(self, LR_FIELDS[name]).param_groups:
-                group["lr"] = float(value)
+            for opt in self._optimisers(name):
+                for group in opt.param_groups:
+                    group["lr"] = float(value)
+
+    def _optimisers(self, lr_field: str) -> list[torch.optim.Optimizer]:
+        """The optimisers a learning-rate field drives (SAC's alpha follows actor_lr)."""
+        opts = [getattr(self, LR_FIELDS[lr_field])]
+        if self.sac and lr_field == "actor_lr":
+            opts.append(self.opt_alpha)
+        return opts
 
     # -- state ---------------------------------------------------------------------------
     def actor_state(self) -> dict[str, torch.Tensor]:
@@ -200,6 +262,8 @@ class Agent:
                 "opt_actor", "opt_critic", "opt_model")
         return {
             **{n: getattr(self, n).state_dict() for n in nets},
+            **({"sac": {"log_alpha": self.log_alpha.detach().clone(),
+                        "opt_alpha": self.opt_alpha.state_dict()}} if self.sac else {}),
             "buffer": self.buffer.state_dict(exclude=exclude_rows),
             "schedule": self.schedule.state_dict(),
             "counters": {"env_steps": self.env_steps - len(set(exclude_rows)),
@@ -214,6 +278,10 @@ class Agent:
         for n in ("actor", "critic", "actor_t", "critic_t", "model",
                   "opt_actor", "opt_critic", "opt_model"):
             getattr(self, n).load_state_dict(state[n])
+        if self.sac:
+            with torch.no_grad():
+                self.log_alpha.copy_(state["sac"]["log_alpha"])
+            self.opt_alpha.load_state_dict(state["sac"]["opt_alpha"])
         self.buffer.load_state_dict(state["buffer"])
         self.schedule.load_state_dict(state["schedule"])
         self.env_steps = int(state["counters"]["env_steps"])
@@ -229,6 +297,7 @@ class Agent:
         torch.set_rng_state(rng["torch"])
         if "cuda" in rng and self.device.type == "cuda":
             torch.cuda.set_rng_state(rng["cuda"], self.device)
-        for name, opt in LR_FIELDS.items():   # the config in force now decides learning rates
-            for group in getattr(self, opt).param_groups:
-                group["lr"] = getattr(self.cfg.learn, name)
+        for name in LR_FIELDS:   # the config in force now decides learning rates
+            for opt in self._optimisers(name):
+                for group in opt.param_groups:
+                    group["lr"] = getattr(self.cfg.learn, name)

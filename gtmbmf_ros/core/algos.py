@@ -98,6 +98,16 @@ if tuple(ALGORITHMS) != ALGOS:   # config.ALGOS is the one list of names; keep t
     raise ImportError(f"core.algos defines {tuple(ALGORITHMS)}, config.ALGOS is {ALGOS}")
 
 
+def learner_problem(cfg) -> str | None:
+    """Why the config's learner cannot run its algo, or None. MVE's target expands imagined
+    steps along a deterministic mu' with Q'(s, mu'(s)) at the end; a soft expansion is not
+    built, so learner sac with algo mve is refused rather than silently mixed."""
+    if cfg.learn.learner == "sac" and cfg.schedule.algo == "mve":
+        return "learner: sac does not run with algo mve (its target expands a deterministic " \
+               "mu'); use learner ddpg or another algo"
+    return None
+
+
 def algorithm(name: str) -> Algorithm:
     """The record for a config ``algo`` name."""
     try:

@@ -37,6 +37,7 @@ def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = Non
 
 
 ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
+LEARNERS = ("ddpg", "sac")
 PLAN_SAMPLING = ("uniform", "policy", "mixed")
 PLAN_PRECISION = ("exact", "fast")
 DEVICE_FORMS = "auto, cpu, cuda or cuda:N"
@@ -83,6 +84,19 @@ class LearnConfig:
     model_updates_per_step: int = knob(1, "Dynamics/reward updates per env step.", 0, 64)
     exploration_noise: float = knob(0.1, "Gaussian action noise std, as a fraction of the "
                                     "half action range.", 0.0, 10.0)
+    learner: str = knob("ddpg", "The model-free actor-critic under every algo. ddpg: the "
+                        "paper's deterministic mu and Q (TD3 is ddpg with twin_critic, "
+                        "target_noise 0.2 and policy_delay 2). sac (beyond the paper; SB3's "
+                        "SAC): a squashed Gaussian actor, twin soft Q (twin_critic implied), "
+                        "no target actor, entropy coefficient alpha tuned from 1 towards the "
+                        "target entropy -dim(A) at actor_lr; it explores by sampling pi "
+                        "(exploration_noise only noises algo mpc's planner actions; target_noise "
+                        "unused) and evaluates with the mean action. Stage 2: the mean action imitates the planner's labels by "
+                        "MSE (a likelihood would fit the std to the planner's sampling "
+                        "spread) and alpha is held; the critic learns by the soft TD target; "
+                        "the planner's terminal value is min Q'(s_H, a) - alpha log pi(a|s_H) "
+                        "at the mean action a (deterministic, so sampling noise cannot win "
+                        "the argmax). Not with algo mve.", choices=LEARNERS, read_only=True)
     twin_critic: bool = knob(False, "Beyond the paper (TD3's clipped double Q): a second "
                              "critic head; TD targets and the planner's terminal value use the "
                              "smaller of the two, against Q over-estimation.", read_only=True)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 from typing import NamedTuple
 
@@ -32,6 +33,65 @@ class Actor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.net(obs)) * self.scale + self.bias
+
+
+# SB3's bounds on the Gaussian actor's log std (and CleanRL's): wide enough never to bind in
+# practice, tight enough that exp() and 1 / std stay finite.
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def tanh_log_det(u: torch.Tensor) -> torch.Tensor:
+    """log(1 - tanh(u)^2) per element, without the cancellation of the naive form at large
+    |u|: 2 (log 2 - u - softplus(-2u))."""
+    return 2.0 * (math.log(2.0) - u - nn.functional.softplus(-2.0 * u))
+
+
+class GaussianActor(nn.Module):
+    """SAC's squashed Gaussian policy pi(a|s): a = tanh(u) * scale + bias, u ~ N(m(s), s(s)).
+
+    One MLP with 2 A outputs, the means then the log stds (SB3's mu and log_std heads on a
+    shared trunk are the same function class). ``forward`` is the deterministic action
+    tanh(m(s)) in the box, so everything that acts with "the actor" (evaluation, the planner's
+    H = 0 and policy rollouts) gets the mean. Log-probabilities are of the squashed action in
+    [-1, 1]^A, before the affine map to the box (SB3's convention): the target entropy -A then
+    means the same for every action box.
+    """
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int],
+                 act_low: torch.Tensor | list, act_high: torch.Tensor | list) -> None:
+        super().__init__()
+        self.act_dim = act_dim
+        self.net = mlp(obs_dim, 2 * act_dim, hidden)
+        low = torch.as_tensor(act_low, dtype=torch.float32)
+        high = torch.as_tensor(act_high, dtype=torch.float32)
+        self.register_buffer("scale", (high - low) / 2)
+        self.register_buffer("bias", (high + low) / 2)
+
+    def mean_log_std(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.net(obs)
+        mean, log_std = out[..., :self.act_dim], out[..., self.act_dim:]
+        return mean, log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.mean_log_std(obs)[0]) * self.scale + self.bias
+
+    def sample(self, obs: torch.Tensor, eps: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(action in the box, log pi(a|s) [N]) by reparameterisation, so both carry gradients
+        to the actor. ``eps`` (standard normal, like the means) fixes the draw (tests, the
+        policy node's own generator); None draws from torch's generator."""
+        mean, log_std = self.mean_log_std(obs)
+        if eps is None:
+            eps = torch.randn_like(mean)
+        u = mean + log_std.exp() * eps
+        log_prob = (-0.5 * eps.pow(2) - log_std - HALF_LOG_2PI - tanh_log_det(u)).sum(-1)
+        return torch.tanh(u) * self.scale + self.bias, log_prob
+
+    def mode_log_prob(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the mean action, log pi of it [N]): ``sample`` at eps = 0."""
+        return self.sample(obs, torch.zeros(obs.shape[:-1] + (self.act_dim,),
+                                            dtype=obs.dtype, device=obs.device))
 
 
 class Critic(nn.Module):
@@ -76,6 +136,31 @@ class StateValue:
     def feature_major(self) -> "FeatureMajorValue":
         """The same V on feature-major states [S, N], up to float rounding."""
         return FeatureMajorValue(self)
+
+
+class SoftStateValue:
+    """SAC's soft V(s) = min_i Q_i(s, a) - alpha log pi(a|s) at the policy's mean action a
+    (``GaussianActor.mode_log_prob``), the planner's terminal value for learner=sac.
+
+    The mean, not a draw a ~ pi: the planner ranks the K sequences of one start state by their
+    scores, and a draw per sequence would add noise to each score that the argmax then
+    selects for (the luckiest draw wins). At the mean the estimate is deterministic; it differs
+    from E_a~pi[Q - alpha log pi] by the curvature of Q over pi's spread and by alpha times a
+    constant (E[-log N] = -log N(mean) + A / 2), which the same gamma^H shifts for every
+    sequence of a start state and so never changes a label. ``alpha`` is a float, read when
+    the value is built (once per planner call).
+    """
+
+    def __init__(self, actor: GaussianActor, critic: "Critic", alpha: float) -> None:
+        self.actor, self.critic, self.alpha = actor, critic, float(alpha)
+
+    def __call__(self, obs: torch.Tensor) -> torch.Tensor:
+        a, log_prob = self.actor.mode_log_prob(obs)
+        return self.critic.value(obs, a) - self.alpha * log_prob
+
+    @torch.no_grad()
+    def feature_major(self) -> "FeatureMajorSoftValue":
+        return FeatureMajorSoftValue(self)
 
 
 class Normalizer(nn.Module):
@@ -298,3 +383,25 @@ class FeatureMajorValue:
         for critic in self.critics[1:]:
             q = torch.minimum(q, critic(x)[0])
         return q
+
+
+class FeatureMajorSoftValue:
+    """:class:`SoftStateValue` on feature-major states [S, N] -> [N], up to float rounding."""
+
+    def __init__(self, value: SoftStateValue) -> None:
+        actor, critic = value.actor, value.critic
+        self.actor, self.act_dim, self.alpha = FeatureMajorMLP(actor.net), actor.act_dim, \
+            value.alpha
+        self.scale, self.bias = actor.scale.unsqueeze(1), actor.bias.unsqueeze(1)
+        self.critics = [FeatureMajorMLP(n) for n in (critic.net, critic.net2) if n is not None]
+
+    def __call__(self, obs_t: torch.Tensor) -> torch.Tensor:
+        out = self.actor(obs_t)
+        mean = out[:self.act_dim]
+        log_std = out[self.act_dim:].clamp(LOG_STD_MIN, LOG_STD_MAX)
+        log_prob = (-log_std - HALF_LOG_2PI - tanh_log_det(mean)).sum(0)
+        x = torch.cat([obs_t, torch.tanh(mean) * self.scale + self.bias], 0)
+        q = self.critics[0](x)[0]
+        for critic in self.critics[1:]:
+            q = torch.minimum(q, critic(x)[0])
+        return q - self.alpha * log_prob

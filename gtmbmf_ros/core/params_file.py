@@ -27,6 +27,7 @@ import yaml
 
 from .config import ROS_SHARED, Config, spec_by_name
 from .node_params import NODES, node_only_owners
+from .algos import learner_problem
 from .schedule import Schedule
 from .spec import ConfigError, ParamSpec
 
@@ -242,8 +243,12 @@ def check_ros_args(argv: list[str], node: str | None) -> None:
 
 
 def check_start(cfg: Config, stage: int | None) -> str | None:
-    """Why a start ``stage`` (the learner's) does not fit the configured horizon and algo,
-    judged by the rule the learner applies to a live change, or None."""
+    """Why the configured learner cannot run the algo, or why a start ``stage`` (the
+    learner's) does not fit the configured horizon and algo, judged by the rule the learner
+    applies to a live change, or None."""
+    problem = learner_problem(cfg)
+    if problem:
+        return problem
     if stage is None:
         return None
     reason = Schedule(cfg.schedule).check(stage, cfg.schedule.horizon)

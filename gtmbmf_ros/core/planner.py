@@ -18,7 +18,7 @@ from typing import Sequence
 import torch
 
 from .config import PLAN_PRECISION, PLAN_SAMPLING, Config
-from .networks import Actor, Critic, StateValue, WorldModel
+from .networks import Actor, Critic, SoftStateValue, StateValue, WorldModel
 from .rollout import imagine, imagine_fast, policy_actions
 
 
@@ -93,7 +93,8 @@ def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: 
 
 @torch.no_grad()
 def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldModel,
-                    gamma: float, value: StateValue | None, fast: bool = False) -> torch.Tensor:
+                    gamma: float, value: StateValue | SoftStateValue | None,
+                    fast: bool = False) -> torch.Tensor:
     """Scores [B, K] of action sequences [B, K, H, A] rolled out from states [B, S];
     ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast"."""
     b, k, horizon, a_dim = sequences.shape
@@ -130,12 +131,14 @@ def perturb_sequence(base: torch.Tensor, k: int, noise: float, low: torch.Tensor
 @torch.no_grad()
 def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, actor: Actor,
          actor_t: Actor, critic_t: Critic,
-         generator: torch.Generator | None = None) -> PlanResult:
+         generator: torch.Generator | None = None,
+         value: StateValue | SoftStateValue | None = None) -> PlanResult:
     """Best first action per start state. H = 0 returns mu(s) exactly (plain DDPG).
 
     Policy-centred sampling perturbs the online actor mu, so each label is a local improvement
     of mu itself (centring on the lagging mu' would pull mu back towards mu'); the terminal
-    value is the target pair's Q'(s, mu'(s)). ``generator`` must live on the states' device.
+    value is the target pair's Q'(s, mu'(s)), or ``value`` where given (learner=sac: the soft
+    V of ``SoftStateValue``). ``generator`` must live on the states' device.
     """
     st, n = settings, states.shape[0]
     if st.horizon == 0:
@@ -153,7 +156,10 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
         seqs = sample_sequences(n, st.num_samples, st.horizon, low, high, generator)
         if st.include_policy:
             seqs[:, :1] = policy_sequence(states, st.horizon, model, actor_t)
-    value = StateValue(actor_t, critic_t) if st.terminal_value else None
+    if not st.terminal_value:
+        value = None
+    elif value is None:
+        value = StateValue(actor_t, critic_t)
     scores = score_sequences(states, seqs, model, st.gamma, value, st.precision == "fast")
     best_score, best = scores.max(1)
     action = seqs[torch.arange(n, device=states.device), best, 0]

@@ -11,20 +11,23 @@ from .config import Config, to_dict
 from .results import read_csv
 from .run_dir import SessionError
 
-# the network shapes a checkpoint must share with the run that resumes it
-SHAPE_FIELDS = ("actor_hidden", "critic_hidden", "model_hidden", "termination_head",
+# the network shapes a checkpoint must share with the run that resumes it (learner: the
+# actor's head, SAC's entropy coefficient and its twin critic)
+SHAPE_FIELDS = ("learner", "actor_hidden", "critic_hidden", "model_hidden", "termination_head",
                 "twin_critic")
+# what a field meant in checkpoints written before it existed
+BEFORE_FIELD = {"learner": "ddpg"}
 
 
 def check_compatible(payload: dict, path: Path, cfg: Config, spaces) -> None:
-    """Env id, algorithm, network shapes and observation/action sizes must be this run's;
-    raises SessionError naming the file and the mismatch."""
+    """Env id, algorithm, learner, network shapes and observation/action sizes must be this
+    run's; raises SessionError naming the file and the mismatch."""
     saved = payload["config"]
     mine = to_dict(cfg)
     checks = [("trainer", "env_id"), ("schedule", "algo")] + \
         [("model", n) if n in mine["model"] else ("learn", n) for n in SHAPE_FIELDS]
     for section, name in checks:
-        theirs = saved.get(section, {}).get(name)
+        theirs = saved.get(section, {}).get(name, BEFORE_FIELD.get(name))
         if theirs != mine[section][name]:
             raise SessionError(f"{path}: written for {name} {theirs!r}, this run has "
                                f"{mine[section][name]!r}")

@@ -5,7 +5,9 @@ Segments (one ``layout.dim`` each, stride = remaining length, see msg_schemas/RE
 1. ``version`` (size 1): non-negative integer.
 2. ``meta/<key>:<kind>``: kind ``int`` | ``float`` (size 1), ``vec`` (float
    vector, any size) or ``ivec`` (integer vector). The policy rebuilds its actor
-   from obs_dim:int, act_dim:int, hidden:ivec, act_low:vec, act_high:vec.
+   from obs_dim:int, act_dim:int, hidden:ivec, act_low:vec, act_high:vec, and
+   gaussian:int where given (1: SAC's squashed Gaussian actor, whose last layer
+   gives A means then A log stds; absent or 0: the deterministic mu).
 3. ``<name>:<d0>x<d1>...``: one tensor, C order, size = product of the shape;
    ``<name>:`` is a 0-d tensor. ``<name>`` matches ``[A-Za-z0-9_.]+``.
 
@@ -198,6 +200,8 @@ def _check_meta(meta: dict):
     for k in ("obs_dim", "act_dim"):
         if k in meta and (not isinstance(meta[k], int) or meta[k] <= 0):
             raise WireError("range", f"meta {k}={meta[k]!r}")
+    if "gaussian" in meta and meta["gaussian"] not in (0, 1):
+        raise WireError("range", f"meta gaussian={meta['gaussian']!r}")
     if "hidden" in meta:
         h = meta["hidden"]
         if not isinstance(h, tuple) or any(s <= 0 for s in h):
