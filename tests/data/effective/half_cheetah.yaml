@@ -2,6 +2,7 @@
 # written once from that commit. The same seed must keep giving the same results, so
 # they are pinned literally (tests/test_params_files.py).
 # The recorder's default topics gained evaluation and evaluator_status with the evaluator node.
+# learner (ddpg | sac) came later; every shipped task runs ddpg.
 /**:
   ros__parameters:
     actor_hidden:
@@ -26,6 +27,7 @@
     updates_per_step: 1
     model_updates_per_step: 1
     exploration_noise: 0.1
+    learner: ddpg
     twin_critic: true
     target_noise: 0.2
     policy_delay: 2

@@ -1,6 +1,7 @@
 # Effective parameters of config/pendulum_realtime.yaml when it was added (dataclass and node
 # defaults + the file), pinned literally like the other tasks (tests/test_params_files.py).
 # The recorder's default topics gained evaluation and evaluator_status with the evaluator node.
+# learner (ddpg | sac) came later; every shipped task runs ddpg.
 /**:
   ros__parameters:
     actor_hidden:
@@ -24,6 +25,7 @@
     updates_per_step: 4
     model_updates_per_step: 1
     exploration_noise: 0.1
+    learner: ddpg
     twin_critic: false
     target_noise: 0.0
     policy_delay: 1
