@@ -22,6 +22,8 @@ keys:
   - {key: env_steps, units: transitions, doc: training transitions observed}
   - {key: updates, units: count, doc: update() calls that trained the actor-critic}
   - {key: "<name>_loss", units: loss, doc: "latest losses: critic_loss, actor_loss or imitation_loss, dynamics_loss, reward_loss"}
+  - {key: alpha, units: dimensionless, doc: "learner sac: the entropy coefficient now (alpha_loss among the losses; held in stage 2)"}
+  - {key: entropy, units: nats, doc: "learner sac: -mean log pi of the last policy step's draws (the target is -dim(A))"}
   - {key: eval_return, units: reward, doc: last evaluation mean return (nan if none yet)}
   - {key: weights_version, units: count, doc: last actor_weights version published}
   - {key: lost, units: count, doc: transitions missing (gaps in seq)}
