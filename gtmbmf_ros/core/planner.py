@@ -28,7 +28,7 @@ from typing import Sequence
 import torch
 
 from .config import PLAN_PRECISION, PLAN_SAMPLING, PLANNERS, Config
-from .networks import Actor, Critic, StateValue, WorldModel
+from .networks import Actor, Critic, SoftStateValue, StateValue, WorldModel
 from .rollout import imagine, imagine_fast, policy_actions
 
 
@@ -132,7 +132,8 @@ def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: 
 
 @torch.no_grad()
 def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldModel,
-                    gamma: float, value: StateValue | None, fast: bool = False) -> torch.Tensor:
+                    gamma: float, value: StateValue | SoftStateValue | None,
+                    fast: bool = False) -> torch.Tensor:
     """Scores [B, K] of action sequences [B, K, H, A] rolled out from states [B, S];
     ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast"."""
     b, k, horizon, a_dim = sequences.shape
@@ -232,12 +233,14 @@ def first_sequences(states: torch.Tensor, settings: PlannerSettings, k: int, mod
 @torch.no_grad()
 def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, actor: Actor,
          actor_t: Actor, critic_t: Critic, generator: torch.Generator | None = None,
-         warm: torch.Tensor | None = None) -> PlanResult:
+         warm: torch.Tensor | None = None,
+         value: StateValue | SoftStateValue | None = None) -> PlanResult:
     """Best first action per start state. H = 0 returns mu(s) exactly (plain DDPG).
 
     Policy-centred sampling perturbs the online actor mu, so each label is a local improvement
     of mu itself (centring on the lagging mu' would pull mu back towards mu'); the terminal
-    value is the target pair's Q'(s, mu'(s)). ``generator`` must live on the states' device.
+    value is the target pair's Q'(s, mu'(s)), or ``value`` where given (learner=sac: the soft
+    V of ``SoftStateValue``). ``generator`` must live on the states' device.
     ``warm`` [B, H, A] (cem/mppi; ``shift_plan`` of the previous step's ``mean``): the first
     round is drawn around it with std ``settings.std`` instead of as random shooting draws.
     """
@@ -246,7 +249,10 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
         return PlanResult(actor(states), torch.full((n,), float("nan"), device=states.device))
     low = torch.tensor(st.action_low, dtype=states.dtype, device=states.device)
     high = torch.tensor(st.action_high, dtype=states.dtype, device=states.device)
-    value = StateValue(actor_t, critic_t) if st.terminal_value else None
+    if not st.terminal_value:
+        value = None
+    elif value is None:
+        value = StateValue(actor_t, critic_t)
     fast = st.precision == "fast"
     if st.method != "random":
         return _iterate(states, st, model, actor, actor_t, value, low, high, generator, warm)
@@ -260,7 +266,8 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
 
 
 def _iterate(states: torch.Tensor, st: PlannerSettings, model: WorldModel, actor: Actor,
-             actor_t: Actor, value: StateValue | None, low: torch.Tensor, high: torch.Tensor,
+             actor_t: Actor, value: StateValue | SoftStateValue | None, low: torch.Tensor,
+             high: torch.Tensor,
              generator: torch.Generator | None, warm: torch.Tensor | None) -> PlanResult:
     """cem / mppi: ``st.rounds`` rounds, each refitting the Gaussian to its elites."""
     n, a_dim = states.shape[0], low.shape[0]
