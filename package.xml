@@ -29,6 +29,9 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-gymnasium-pip</exec_depend>
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <!-- LunarLanderContinuous (config/lunar_lander.yaml) needs Box2D and pygame-ce, which only
+       gymnasium imports (no import of ours, so no key above): `pip install "gymnasium[box2d]"`
+       or the package's box2d extra; without them that task is refused with one line -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- rosdep has no key for the mcap package itself; this one's pip package depends on it -->
   <exec_depend>mcap-ros2-support</exec_depend>

@@ -69,6 +69,10 @@ setup(
             "ros-jazzy-common-interfaces==5.3.6",
         ],
         "bags": ["rosbags", "mcap"],
+        # LunarLanderContinuous-v3 (config/lunar_lander.yaml): gymnasium's own extra, which
+        # asks for Box2D 2.3.10 (wheels for CPython 3.10-3.13 on x86_64 Linux: nothing to
+        # build) and pygame-ce (gymnasium.envs.box2d imports it even without rendering)
+        "box2d": ["gymnasium[box2d]==1.4.0"],
         # tests only: mcap_ros2 reads the bags back independently of our reader; colcon
         # checks that the package builds as ament_python (tests/test_packaging.py)
         "test": [

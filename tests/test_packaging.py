@@ -128,7 +128,9 @@ def test_setup_py_metadata():
     assert not any(r.split("=")[0].split("[")[0].strip().lower() in ("torch", "rclpy") for r in reqs)
     assert "gymnasium[mujoco]==1.4.0" in reqs and "mujoco==4.0.1" in reqs
     extras = ast.literal_eval(kw["extras_require"])
-    assert set(extras) == {"ros-wheels", "bags", "test", "bench"}
+    assert set(extras) == {"ros-wheels", "bags", "box2d", "test", "bench"}
+    # LunarLanderContinuous: gymnasium's own extra at gymnasium's pinned version
+    assert extras["box2d"] == ["gymnasium[box2d]==1.4.0"]
     # the bench extra pins torch: stable-baselines3 alone would pull the newest (CUDA) build
     assert "stable-baselines3" in extras["bench"] and "torch==2.13.0" in extras["bench"]
     assert "mcap-ros2-support" in extras["test"] and "mcap-ros2-support" not in extras["bags"]
@@ -184,10 +186,15 @@ def test_installed_versions_match_constraints():
         names += ["rosbags", "mcap", "mcap-ros2-support"]
     except ImportError:
         pass
+    try:
+        metadata.version("Box2D")   # the box2d extra (make venv installs it)
+        names += ["Box2D", "pygame-ce"]
+    except metadata.PackageNotFoundError:
+        pass
     for name in names:
         if name in ("numpy", "pyyaml") and not _in_venv(metadata.distribution(name)):
             continue  # a sourced ROS 2's own copy (--system-site-packages), by design
-        assert metadata.version(name) == pins.get(name), f"{name}: installed vs constraints.txt"
+        assert metadata.version(name) == pins.get(_dist(name)), f"{name}: installed vs constraints.txt"
     assert metadata.version("torch").split("+")[0] == pins["torch"]
 
 
