@@ -9,6 +9,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from ..core.spec import ConfigError
+
 try:  # mujoco is a hard dependency, but keep the classic envs usable without it
     import mujoco
 except ImportError:  # pragma: no cover
@@ -47,6 +49,9 @@ def joint_state(env: gym.Env) -> tuple[list[str], np.ndarray, np.ndarray]:
 
     MuJoCo envs: every hinge/slide joint of the model, in model order, named as in the MJCF
     (unnamed joints become ``joint<i>``). Free/ball joints are left out (no scalar position).
+    Box2D envs (LunarLander: its two legs, in the order of the observation's leg-contact
+    flags): every revolute joint of the world, in creation order, named ``joint<i>`` (Box2D
+    joints have no names), angle in rad and speed in rad/s.
     Classic Pendulum-v1 (no MuJoCo): one joint ``theta`` from ``env.unwrapped.state``.
     """
     handles = mujoco_handles(env)
@@ -59,11 +64,36 @@ def joint_state(env: gym.Env) -> tuple[list[str], np.ndarray, np.ndarray]:
             pos.append(float(data.qpos[model.jnt_qposadr[j]]))
             vel.append(float(data.qvel[model.jnt_dofadr[j]]))
         return names, np.asarray(pos, dtype=np.float64), np.asarray(vel, dtype=np.float64)
+    box2d = _box2d_joints(env)
+    if box2d:
+        return ([f"joint{i}" for i in range(len(box2d))],
+                np.array([j.angle for j in box2d], dtype=np.float64),
+                np.array([j.speed for j in box2d], dtype=np.float64))
     state = getattr(env.unwrapped, "state", None)
     if state is not None and np.size(state) == 2:
         th, thdot = np.asarray(state, dtype=np.float64).reshape(2)
         return ["theta"], np.array([th]), np.array([thdot])
     raise TypeError(f"joint_state: don't know how to read joints of {env.unwrapped!r}")
+
+
+def _box2d_joints(env: gym.Env) -> list:
+    """The revolute joints of a Box2D env's world (any wrapper depth), in creation order; []
+    for any other env. Read by attribute: Box2D is gymnasium's import, not ours."""
+    world = getattr(env.unwrapped, "world", None)
+    joints = getattr(world, "joints", None) or []
+    return [j for j in joints if type(j).__name__ == "b2RevoluteJoint"]
+
+
+def step_seconds(env: gym.Env, default: float = 0.05) -> float:
+    """Simulated seconds per env step: the env's ``dt`` (MuJoCo, classic control), else one
+    frame of its ``render_fps`` (Box2D: LunarLander steps its world at 1/50 s), else
+    ``default``."""
+    base = env.unwrapped
+    dt = getattr(base, "dt", None)
+    if dt:
+        return float(dt)
+    fps = (getattr(base, "metadata", None) or {}).get("render_fps")
+    return 1.0 / float(fps) if fps else float(default)
 
 
 def _finite(x) -> bool:
@@ -149,17 +179,32 @@ class PhysicsGuard(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def _install_hint(exc: BaseException) -> str:
+    if isinstance(exc, gym.error.DependencyNotInstalled) and "box2d" in str(exc).lower():
+        return " (this package's box2d extra: pip install -e '.[box2d]', or make venv)"
+    return ""
+
+
 def make_env(env_id: str, seed: int | None = None, **kwargs) -> gym.Env:
     """Build ``env_id`` (``gtmbmf/MujocoPendulum-v0`` or any gymnasium id), guarded and seeded.
 
     With a seed, the env is reset once with it and its action and observation spaces are
     seeded with it, so ``make_env(id, s)`` followed by plain ``reset()`` calls is
     reproducible. ``kwargs`` go to ``gymnasium.make`` (``render_mode``, ``max_episode_steps``
-    ...).
+    ...). An id gymnasium cannot make (unknown, a removed version, a missing dependency)
+    raises ``ConfigError`` with one line that says why.
     """
     from gtmbmf_ros import envs as _envs  # noqa: F401  (registers our ids)
 
-    env = PhysicsGuard(gym.make(env_id, **kwargs))
+    try:
+        inner = gym.make(env_id, **kwargs)
+    except gym.error.Error as exc:  # unknown id or version, a missing extra (Box2D)
+        raise ConfigError(f"env_id {env_id}: {_one_line(exc)}{_install_hint(exc)}") from None
+    env = PhysicsGuard(inner)
     if seed is not None:
         seed = int(seed)
         env.reset(seed=seed)
@@ -168,4 +213,4 @@ def make_env(env_id: str, seed: int | None = None, **kwargs) -> gym.Env:
     return env
 
 
-__all__ = ["PhysicsGuard", "make_env", "mujoco_handles", "joint_state"]
+__all__ = ["PhysicsGuard", "make_env", "mujoco_handles", "joint_state", "step_seconds"]

@@ -19,7 +19,7 @@ from ..core.config import Config
 from ..core.episodes import EVAL_SEED_OFFSET, Episode, EpisodePlan
 from ..core.node_params import SIM_CONFIG, SIM_PARAMS
 from ..envs import make_env
-from ..envs.factory import joint_state
+from ..envs.factory import joint_state, step_seconds
 from ..wire import DropCounter, WireError, load_schema, node_status
 from .params import declare_config, declare_node_params
 from .runtime import run_node
@@ -37,7 +37,7 @@ class SimNode(Node):
         self.dims = {"obs_dim": env.observation_space.shape[0],
                      "act_dim": env.action_space.shape[0]}
         self.low, self.high = env.action_space.low, env.action_space.high
-        self.dt = float(getattr(env.unwrapped, "dt", 0.05))
+        self.dt = step_seconds(env)
         self.plan = EpisodePlan(tc)
         self.drops = DropCounter(lambda m: self.get_logger().warning(m))
         self.schemas = {n: load_schema(n) for n in
