@@ -29,6 +29,8 @@ TASKS = {   # config, threshold for steps-to-threshold, budgets at which returns
     "half_cheetah": ("config/half_cheetah.yaml", 3500.0, (10_000, 25_000, 50_000)),
     "hopper": ("config/hopper.yaml", 1000.0, (10_000, 20_000, 30_000, 100_000)),
     "walker2d": ("config/walker2d.yaml", 1000.0, (10_000, 20_000, 30_000, 100_000)),
+    # 200: gymnasium's "solved" for LunarLander
+    "lunar_lander": ("config/lunar_lander.yaml", 200.0, (50_000, 100_000, 200_000)),
 }
 METHODS = {
     "gtmbmf": {"algo": "gtmbmf"},

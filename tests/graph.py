@@ -16,13 +16,16 @@ FAST = {"actor_hidden": [32, 32], "critic_hidden": [32, 32], "model_hidden": [32
         "eval_every": 2, "eval_episodes": 1, "checkpoint_every": 1, "weights_every": 5}
 
 
-def ros_args(overrides: dict[str, Any]) -> list[str]:
-    args = ["--ros-args", "--params-file", str(PARAMS)]
+def ros_args(overrides: dict[str, Any], params: Path = PARAMS) -> list[str]:
+    args = ["--ros-args", "--params-file", str(params)]
     for k, v in overrides.items():
         args += ["-p", f"{k}:={yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}"]
     return args
 
 
-def start(ros_env, out: Path, nodes=("learner", "policy", "sim"), **over) -> dict:
+def start(ros_env, out: Path, nodes=("learner", "policy", "sim"), params_file: Path = PARAMS,
+          **over) -> dict:
+    """The nodes on ``params_file`` (default: the pendulum's) with FAST and ``over`` on top."""
     params = {**FAST, "out_dir": str(out), **over}
-    return {n: ros_env.spawn_node(f"gtmbmf_ros.nodes.{n}", ros_args(params)) for n in nodes}
+    return {n: ros_env.spawn_node(f"gtmbmf_ros.nodes.{n}", ros_args(params, params_file))
+            for n in nodes}

@@ -71,6 +71,7 @@ THRESHOLDS = {
     "HalfCheetah-v5": 3500.0,
     "Hopper-v5": 1000.0,
     "Walker2d-v5": 1000.0,
+    "LunarLanderContinuous-v3": 200.0,     # gymnasium's "solved"
 }
 METHOD_NAMES = {"gtmbmf": "GT-Mb-Mf", "ddpg": "DDPG", "mbmf": "Mb-Mf", "mpc": "pure MPC",
                 "mve": "MVE"}
