@@ -14,7 +14,7 @@
     # random episodes crash after ~100 steps, so this is ~100 crashes and a few hovers
     random_steps: 10000
     model_hidden: [200, 200]  # 8-D state with leg contacts: the MuJoCo tasks' larger world model
-    termination_head: true    # crash and landing end the episode: the planner stops adding reward after either
+    termination_head: true    # crash and landing end episodes: no imagined reward after either
     # TD3's critic with actor lr 1e-3, as HalfCheetah and Walker2d (DDPG's single critic
     # over-estimates on both)
     twin_critic: true
