@@ -25,6 +25,7 @@
     updates_per_step: 1
     model_updates_per_step: 1
     exploration_noise: 0.1
+    learner: ddpg
     twin_critic: true
     target_noise: 0.2
     policy_delay: 2
