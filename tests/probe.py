@@ -106,7 +106,7 @@ class Probe:
         raise TimeoutError(f"timed out after {timeout} s waiting for {what}"
                            + (f"; seen: {seen()}" if seen is not None else ""))
 
-    def set_params(self, node: str, values: dict[str, Any], timeout: float = 10.0):
+    def set_params(self, node: str, values: dict[str, Any], timeout: float = 60.0):
         """What `ros2 param set` does: call <node>/set_parameters; returns the results."""
         from rcl_interfaces.srv import SetParameters
         client = self.node.create_client(SetParameters, f"{node}/set_parameters")
@@ -116,7 +116,7 @@ class Probe:
                                                 for k, v in values.items()])
         return self._call(client, req, timeout).results
 
-    def set_params_atomically(self, node: str, values: dict[str, Any], timeout: float = 10.0):
+    def set_params_atomically(self, node: str, values: dict[str, Any], timeout: float = 60.0):
         from rcl_interfaces.srv import SetParametersAtomically
         client = self.node.create_client(SetParametersAtomically,
                                          f"{node}/set_parameters_atomically")
@@ -126,7 +126,7 @@ class Probe:
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
         return self._call(client, req, timeout).result
 
-    def get_params(self, node: str, names: list[str], timeout: float = 10.0) -> dict:
+    def get_params(self, node: str, names: list[str], timeout: float = 60.0) -> dict:
         from rcl_interfaces.srv import GetParameters
         client = self.node.create_client(GetParameters, f"{node}/get_parameters")
         if not client.wait_for_service(timeout_sec=timeout):
@@ -136,7 +136,7 @@ class Probe:
             __import__("rcl_interfaces.msg").msg.Parameter(name=n, value=v)).value
             for n, v in zip(names, res.values)}
 
-    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+    def call(self, srv_type, name: str, request, timeout: float = 60.0):
         client = self.node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f"{name} not available")

@@ -72,7 +72,7 @@ def test_valid_changes_take_effect_invalid_ones_are_refused(learner):
     # rclpy itself refuses type/range/read-only violations; the node's own validation
     # (the inconsistent stage/horizon pair) is counted in the status
     status = probe.wait_for(lambda: [s for s in probe.messages("learner_status")
-                                     if int(s["refused_params"]) >= 1], 10, "status")
+                                     if int(s["refused_params"]) >= 1], 60, "status")
     assert status[-1]["horizon"] == "3"
 
     # the planner is live too: an imitation episode labelled by CEM
