@@ -16,7 +16,9 @@ called the way that revision's Agent.plan called it); every other variant runs t
 code. In the same run: the one-thread float32 matmul peak (256x256x256) and each variant's
 planner GFLOP/s (the FLOPs of its rollouts and terminal values over the CPU time of its
 planner calls). ``--labels N``: on N imitation plans (H 10 down to 1) of the new config, how
-often precision=fast picks the same label as precision=exact. ``--compile``: torch.compile of
+often precision=fast picks the same label as precision=exact. ``--profile``: where one planner call's CPU time goes (c842707's code, this code's exact
+and fast precision) at H 10 and 1, and the rest of an env step's update. ``--compile``:
+torch.compile of
 the model step (inductor, needs a C++ compiler): compile time and per-step cost next to the
 eager step and precision=fast's feature-major step, 8,192 rows (B 64 x K 128).
 """
@@ -186,6 +188,68 @@ def compile_check(state: dict, cfg: Config, reps: int = 20) -> None:
         f"{k} {statistics.median(v) * 1e3:.2f}" for k, v in cost.items()))
 
 
+def profile_parts(state: dict, cfg: Config, old: types.ModuleType | None,
+                  reps: int = 8) -> None:
+    """CPU ms of the planner's parts for B 64 x K 128 start rows, medians of ``reps``."""
+    from gtmbmf_ros.core.networks import StateValue
+    from gtmbmf_ros.core.planner import perturb_sequence, policy_sequence, sample_sequences
+    from gtmbmf_ros.core.rollout import imagine, imagine_fast
+    env = make_env(cfg.trainer.env_id, seed=0)
+    agent = Agent(*env_spaces(env), cfg, seed=0)
+    agent.load_state_dict(copy.deepcopy(state))
+    a, rng = agent, np.random.default_rng(0)
+    b, k = cfg.planner.plan_batch, cfg.planner.num_samples
+    states = a.buffer.sample(b, rng).obs
+    value = StateValue(a.actor_t, a.critic_t)
+    for h in (10, 1):
+        seqs = sample_sequences(b, k, h, a.low, a.high)
+        rows = states.unsqueeze(1).expand(b, k, 3).reshape(b * k, 3)
+        acts = seqs.reshape(b * k, h, -1)
+        parts = {
+            "sampling + mu's own rollout": lambda: perturb_sequence(
+                policy_sequence(states, h, a.model, a.actor), k // 2, 0.3, a.low, a.high),
+            "exact: model rollout": lambda: imagine(a.model, rows, 0.99, h, actions=acts),
+            "exact: rollout + terminal value": lambda: imagine(a.model, rows, 0.99, h,
+                                                               actions=acts, value=value),
+            "fast: model rollout": lambda: imagine_fast(a.model, rows, 0.99, h, acts),
+            "fast: rollout + terminal value": lambda: imagine_fast(a.model, rows, 0.99, h, acts,
+                                                                   value),
+        }
+        if old is not None:
+            parts["c842707: model rollout"] = lambda: old.score_sequences(
+                states, seqs, a.model, a.actor_t, a.critic_t, 0.99, False)
+            parts["c842707: rollout + terminal value"] = lambda: old.score_sequences(
+                states, seqs, a.model, a.actor_t, a.critic_t, 0.99, True)
+        cost = {name: [] for name in parts}
+        with torch.no_grad():
+            for _ in range(reps):
+                for name, f in parts.items():
+                    c0 = time.thread_time()
+                    f()
+                    cost[name].append(time.thread_time() - c0)
+        print(f"planner parts at H {h}, {b * k} rows, CPU ms: " + "; ".join(
+            f"{name} {statistics.median(v) * 1e3:.1f}" for name, v in cost.items()))
+    a.schedule.set(stage=2, horizon=5)
+    a.cfg.planner.plan_every = a.cfg.learn.updates_per_step       # one planner call per step
+    plan_fn, spent = a.plan, []
+
+    def timed(s):
+        c0 = time.thread_time()
+        out = plan_fn(s)
+        spent.append(time.thread_time() - c0)
+        return out
+
+    a.plan = timed
+    total = []
+    for _ in range(reps):
+        c0 = time.thread_time()
+        a.update()
+        total.append(time.thread_time() - c0)
+    print(f"the rest of an env step's update (4 critic + 4 imitation steps, targets, soft "
+          f"updates, 1 model step), CPU ms: "
+          f"{statistics.median([t - p for t, p in zip(total, spent)]) * 1e3:.1f}")
+
+
 def pretrained_state(cfg: Config) -> dict:
     """The agent after the config's stage 1 (random steps, then DDPG), as the trainer runs it."""
     env = make_env(cfg.trainer.env_id, seed=0)
@@ -245,6 +309,7 @@ def main() -> None:
     ap.add_argument("--labels-checkpoint", help="a trainer checkpoint.pt whose agent the label "
                     "check uses (default: the agent after stage 1)")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile")
+    ap.add_argument("--profile", action="store_true", help="also time the planner's parts")
     args = ap.parse_args()
     torch.set_num_threads(1)
     horizons = [int(h) for h in args.horizons.split(",")]
@@ -261,6 +326,10 @@ def main() -> None:
     if args.compile:
         compile_check(state, base)
     old = old_planner(args.baseline_rev)
+    if args.profile:
+        profile_parts(state, base, old)
+    if args.rounds == 0:          # only the extras (--labels, --compile, --profile)
+        return
     runs = [Run(name, load_config(CONFIG, over), state, old if name == BASELINE else None)
             for name, over in VARIANTS.items()]
     peaks = []
