@@ -1,7 +1,8 @@
 """Issue-16 bench: the cost of GT-Mb-Mf's imitation stage, old config vs new, in one process.
 
     .venv/bin/python bench/imitation_speed.py [--steps 6] [--rounds 2] [--horizons 10,7,4,1]
-        [--baseline-rev c842707] [--labels 40]
+        [--baseline-rev c842707] [--labels 40] [--profile]
+        [--variants "fast pe4:plan_precision=fast,plan_every=4;..."]
 
 Every variant starts from the same agent state (the shipped pendulum config after its 400
 pre-training steps, trained here once) and then runs real imitation-stage env steps (act, env
@@ -16,8 +17,8 @@ called the way that revision's Agent.plan called it); every other variant runs t
 code. In the same run: the one-thread float32 matmul peak (256x256x256) and each variant's
 planner GFLOP/s (the FLOPs of its rollouts and terminal values over the CPU time of its
 planner calls). ``--labels N``: on N imitation plans (H 10 down to 1) of the new config, how
-often precision=fast picks the same label as precision=exact. ``--profile``: where one planner call's CPU time goes (c842707's code, this code's exact
-and fast precision) at H 10 and 1, and the rest of an env step's update. ``--compile``:
+often precision=fast picks the same label as precision=exact. ``--profile``: where one planner call's CPU time goes (c842707's code, this code's exact,
+fast and bf16 precision) at H 10 and 1, and the rest of an env step's update. ``--compile``:
 torch.compile of
 the model step (inductor, needs a C++ compiler): compile time and per-step cost next to the
 eager step and precision=fast's feature-major step, 8,192 rows (B 64 x K 128).
@@ -214,6 +215,8 @@ def profile_parts(state: dict, cfg: Config, old: types.ModuleType | None,
             "fast: model rollout": lambda: imagine_fast(a.model, rows, 0.99, h, acts),
             "fast: rollout + terminal value": lambda: imagine_fast(a.model, rows, 0.99, h, acts,
                                                                    value),
+            "bf16: rollout + terminal value": lambda: imagine_fast(
+                a.model, rows, 0.99, h, acts, value, value_dtype=torch.bfloat16),
         }
         if old is not None:
             parts["c842707: model rollout"] = lambda: old.score_sequences(
@@ -268,8 +271,9 @@ def pretrained_state(cfg: Config) -> dict:
     return agent.state_dict()
 
 
-def label_agreement(cfg: Config, state: dict, plans: int) -> None:
-    """precision=fast vs exact on the same sampled sequences of real imitation plans."""
+def label_agreement(cfg: Config, state: dict, plans: int, precision: str = "fast") -> None:
+    """``precision`` (fast or bf16) vs exact on the same sampled sequences of real imitation
+    plans."""
     env = make_env(cfg.trainer.env_id, seed=0)
     agent = Agent(*env_spaces(env), cfg, seed=0)
     agent.load_state_dict(copy.deepcopy(state))
@@ -286,17 +290,28 @@ def label_agreement(cfg: Config, state: dict, plans: int) -> None:
         exact = plan(states, st, agent.model, agent.actor, agent.actor_t, agent.critic_t,
                      agent.gen)
         agent.gen.set_state(g)
-        fast = plan(states, PlannerSettings(**{**vars(st), "precision": "fast"}), agent.model,
+        fast = plan(states, PlannerSettings(**{**vars(st), "precision": precision}), agent.model,
                     agent.actor, agent.actor_t, agent.critic_t, agent.gen)
         equal = (exact.action == fast.action).all(1)
         same += int(equal.sum())
         total += states.shape[0]
         diffs.append(float((exact.best_score - fast.best_score).abs().max()))
         moved += (exact.action - fast.action).abs().max(1).values[~equal].tolist()
-    print(f"labels: precision=fast picked the exact label for {same} of {total} start states "
+    print(f"labels: precision={precision} picked the exact label for {same} of {total} start states "
           f"({plans} plans, H 10..1); largest |best-score difference| {max(diffs):.2e}; "
           f"where the label differs, it moved by {np.mean(moved) if moved else 0:.3f} on "
           f"average (action range {float(agent.high[0] - agent.low[0]):g})")
+
+
+def parse_variants(text: str) -> dict[str, dict]:
+    """Today's two rows plus 'name:key=value,...' overrides of today's config."""
+    import yaml
+    out = {k: VARIANTS[k] for k in (BASELINE, "today's config, this code")}
+    for item in filter(None, text.split(";")):
+        name, _, over = item.partition(":")
+        out[name.strip()] = {**TODAY, **{k.strip(): yaml.safe_load(v) for k, v in (
+            kv.split("=", 1) for kv in filter(None, over.split(",")))}}
+    return out
 
 
 def main() -> None:
@@ -308,8 +323,12 @@ def main() -> None:
     ap.add_argument("--labels", type=int, default=0, help="plans for the label check")
     ap.add_argument("--labels-checkpoint", help="a trainer checkpoint.pt whose agent the label "
                     "check uses (default: the agent after stage 1)")
+    ap.add_argument("--labels-precision", default="fast",
+                    help="the precisions the label check compares with exact: fast,bf16")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile")
     ap.add_argument("--profile", action="store_true", help="also time the planner's parts")
+    ap.add_argument("--variants", help="the variants next to today's, replacing the built-in "
+                    "ones: 'name:key=value,key=value;name2:...' (overrides of today's config)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     horizons = [int(h) for h in args.horizons.split(",")]
@@ -321,8 +340,9 @@ def main() -> None:
         from gtmbmf_ros.core.checkpoint import load_checkpoint
         label_state = (load_checkpoint(args.labels_checkpoint)["agent"]
                        if args.labels_checkpoint else state)
-        label_agreement(load_config(CONFIG, VARIANTS["plan_precision fast"]), label_state,
-                        args.labels)
+        for precision in args.labels_precision.split(","):
+            label_agreement(load_config(CONFIG, VARIANTS["plan_precision fast"]), label_state,
+                            args.labels, precision)
     if args.compile:
         compile_check(state, base)
     old = old_planner(args.baseline_rev)
@@ -330,8 +350,9 @@ def main() -> None:
         profile_parts(state, base, old)
     if args.rounds == 0:          # only the extras (--labels, --compile, --profile)
         return
+    variants = parse_variants(args.variants) if args.variants else VARIANTS
     runs = [Run(name, load_config(CONFIG, over), state, old if name == BASELINE else None)
-            for name, over in VARIANTS.items()]
+            for name, over in variants.items()]
     peaks = []
     for r in range(args.rounds):
         for h in horizons:

@@ -126,6 +126,8 @@ def main() -> None:
     ap.add_argument("--variants", help="ad-hoc GT-Mb-Mf variants for a sweep: "
                     "'name:key=value,key=value;name2:...' (values parsed as YAML)")
     ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seed-from", type=int, default=0, help="the first seed (seeds "
+                    "seed_from .. seed_from + seeds - 1: split seeds over processes)")
     ap.add_argument("--budget", type=int)
     ap.add_argument("--eval-every", type=int, default=1)
     ap.add_argument("--eval-episodes", type=int, default=10)
@@ -153,7 +155,7 @@ def main() -> None:
     rows = []
     for name, over in variants.items():
         found, at = [], {b: [] for b in budgets}
-        for seed in range(args.seeds):
+        for seed in range(args.seed_from, args.seed_from + args.seeds):
             out = root / (name.replace(" ", "_").replace("=", "") + f"_s{seed}")
             evals = run_training(config, {**over, "seed": seed, "total_steps": budget,
                                           "eval_every": args.eval_every,
@@ -173,6 +175,8 @@ def main() -> None:
               + " | ".join(f"eval return @ {b}" for b in budgets) + " |")
     table = "\n".join([header, "|" + "---|" * (3 + len(budgets)), *rows])
     tag = args.ablation or ("variants" if args.variants else "methods")
+    if args.seed_from:                      # a split over processes: one summary per part
+        tag += f"_s{args.seed_from}-{args.seed_from + args.seeds - 1}"
     (root / f"summary_{tag}.md").write_text(
         f"{args.task}, {args.seeds} seeds, budget {budget}, eval every {args.eval_every} "
         f"episodes x {args.eval_episodes} deterministic episodes\n\n{table}\n")

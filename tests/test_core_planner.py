@@ -197,7 +197,8 @@ def test_settings_are_frozen_plain_data_built_from_the_config():
 
 
 @pytest.mark.parametrize("sampling,precision", [("uniform", "exact"), ("policy", "exact"),
-                                                ("mixed", "exact"), ("mixed", "fast")])
+                                                ("mixed", "exact"), ("mixed", "fast"),
+                                                ("mixed", "bf16")])
 def test_planner_creates_every_tensor_on_the_states_device(nets, sampling, precision):
     # the "meta" device stands in for a GPU: a tensor made on the CPU inside the planner
     # would meet meta tensors and raise
@@ -325,3 +326,36 @@ def test_feature_major_value_is_the_same_function(twin):
     v = StateValue(actor, critic)
     with torch.no_grad():
         assert torch.allclose(v.feature_major()(s.t().contiguous()), v(s), rtol=1e-5, atol=1e-6)
+
+
+def test_bf16_value_rounds_only_its_hidden_layers():
+    torch.manual_seed(0)
+    actor = Actor(OBS, ACT, [64, 64], LOW, HIGH)
+    critic = Critic(OBS, ACT, [64, 64, 64], twin=True)
+    s = torch.randn(200, OBS)
+    v = StateValue(actor, critic)
+    fm = v.feature_major(torch.bfloat16)
+    for mlp in (fm.actor, *fm.critics):
+        dtypes = [w.dtype for w, _ in mlp.layers]
+        assert dtypes[0] == dtypes[-1] == torch.float32
+        assert dtypes[1:-1] and all(d == torch.bfloat16 for d in dtypes[1:-1])
+    with torch.no_grad():
+        ref, got = v(s), fm(s.t().contiguous())
+    assert got.dtype == torch.float32
+    assert torch.allclose(got, ref, rtol=2e-2, atol=2e-2)
+    assert not torch.equal(got, ref)          # it did round: bfloat16 ran, not float32
+
+
+def test_plan_precision_bf16_scores_are_close_to_exact(nets):
+    actor, actor_t, critic, model, low, high = nets
+    _trained_looking(model, OBS)
+    s = torch.randn(6, OBS)
+    seqs = sample_sequences(6, 64, 3, low, high, torch.Generator().manual_seed(0))
+    value = StateValue(actor_t, critic)
+    exact = score_sequences(s, seqs, model, GAMMA, value)
+    bf16 = score_sequences(s, seqs, model, GAMMA, value, fast=True, value_dtype=torch.bfloat16)
+    assert torch.allclose(bf16, exact, rtol=1e-2, atol=1e-2)
+    out = plan(s, settings(3, 64, precision="bf16", keep_samples=True), model, actor, actor_t,
+               critic, torch.Generator().manual_seed(0))
+    best = out.scores.argmax(1)
+    assert torch.equal(out.action, out.sequences[torch.arange(6), best, 0])

@@ -38,7 +38,7 @@ def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = Non
 
 ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
 PLAN_SAMPLING = ("uniform", "policy", "mixed")
-PLAN_PRECISION = ("exact", "fast")
+PLAN_PRECISION = ("exact", "fast", "bf16")
 DEVICE_FORMS = "auto, cpu, cuda or cuda:N"
 
 
@@ -125,7 +125,11 @@ class PlannerConfig:
                                "rounding from a model rollout with the normalisers folded "
                                "into the weights (the rollout about 2.5x cheaper, the terminal "
                                "value unchanged; labels can differ only between sequences "
-                               "whose scores tie to ~1e-6).", choices=PLAN_PRECISION)
+                               "whose scores tie to ~1e-6); bf16: fast with the terminal "
+                               "value's hidden-to-hidden layers in bfloat16 (Q' off by ~1e-3 "
+                               "relative; several times cheaper where bfloat16 matmuls are "
+                               "native: AMX / AVX512-BF16 CPUs, GPUs; slower elsewhere).",
+                               choices=PLAN_PRECISION)
 
 
 @dataclass

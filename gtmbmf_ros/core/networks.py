@@ -73,9 +73,10 @@ class StateValue:
         return self.critic.value(obs, self.actor(obs))
 
     @torch.no_grad()
-    def feature_major(self) -> "FeatureMajorValue":
-        """The same V on feature-major states [S, N], up to float rounding."""
-        return FeatureMajorValue(self)
+    def feature_major(self, hidden_dtype: torch.dtype | None = None) -> "FeatureMajorValue":
+        """The same V on feature-major states [S, N], up to float rounding (``hidden_dtype``:
+        see FeatureMajorMLP)."""
+        return FeatureMajorValue(self, hidden_dtype)
 
 
 class Normalizer(nn.Module):
@@ -261,35 +262,48 @@ class FeatureMajorMLP:
     W [out, in] @ X [in, N] keeps N contiguous, which the thin first and last layers of the
     actor and critic run fastest with; hidden layers write into buffers reused across calls
     of the same width and activate in place. Inference only.
+
+    ``hidden_dtype`` (e.g. torch.bfloat16): the hidden-to-hidden layers, almost all of the
+    FLOPs of a wide MLP with few inputs and outputs, run in that dtype (bfloat16 matmuls use
+    AMX / AVX512-BF16 units or tensor cores, several times float32's rate there); the thin
+    first and last layers stay in the input's dtype, so the output keeps its resolution and
+    only the hidden activations are rounded (to about 3 significant digits for bfloat16).
     """
 
-    def __init__(self, net: nn.Sequential) -> None:
+    def __init__(self, net: nn.Sequential, hidden_dtype: torch.dtype | None = None) -> None:
         mods = list(net)
         if not all(isinstance(m, nn.Linear) for m in mods[::2]) or \
                 not all(isinstance(m, nn.ReLU) for m in mods[1::2]):
             raise TypeError("FeatureMajorMLP expects Linear, ReLU, ..., Linear")
         self.layers = [(m.weight, m.bias.unsqueeze(1)) for m in mods[::2]]
+        if hidden_dtype is not None:
+            self.layers[1:-1] = [(w.to(hidden_dtype), b.to(hidden_dtype))
+                                 for w, b in self.layers[1:-1]]
         self.buffers: dict[int, torch.Tensor] = {}
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        out_dtype = x.dtype
         for i, (w, b) in enumerate(self.layers[:-1]):
+            x = x.to(w.dtype)
             buf = self.buffers.get(i)
-            if buf is None or buf.shape[1] != x.shape[1] or buf.device != x.device:
+            if buf is None or buf.shape[1] != x.shape[1] or buf.device != x.device \
+                    or buf.dtype != x.dtype:
                 buf = self.buffers[i] = torch.empty(w.shape[0], x.shape[1], dtype=x.dtype,
                                                     device=x.device)
             x = torch.addmm(b, w, x, out=buf).relu_()
         w, b = self.layers[-1]
-        return torch.addmm(b, w, x)
+        return torch.addmm(b, w, x.to(out_dtype))
 
 
 class FeatureMajorValue:
     """:class:`StateValue` on feature-major states [S, N] -> [N] (see FeatureMajorMLP)."""
 
-    def __init__(self, value: StateValue) -> None:
+    def __init__(self, value: StateValue, hidden_dtype: torch.dtype | None = None) -> None:
         actor, critic = value.actor, value.critic
-        self.actor = FeatureMajorMLP(actor.net)
+        self.actor = FeatureMajorMLP(actor.net, hidden_dtype)
         self.scale, self.bias = actor.scale.unsqueeze(1), actor.bias.unsqueeze(1)
-        self.critics = [FeatureMajorMLP(n) for n in (critic.net, critic.net2) if n is not None]
+        self.critics = [FeatureMajorMLP(n, hidden_dtype) for n in (critic.net, critic.net2)
+                        if n is not None]
 
     def __call__(self, obs_t: torch.Tensor) -> torch.Tensor:
         act_t = self.actor(obs_t).tanh_().mul_(self.scale).add_(self.bias)

@@ -33,7 +33,10 @@ class PlannerSettings:
     ``precision="fast"`` rolls the model out feature-major with its normalisers folded into
     the weights (``WorldModel.feature_major``): the same scores up to float rounding, so a
     label can differ from ``"exact"`` (the reference, reproducible to the bit) only between
-    sequences whose scores tie to about 1e-6. ``keep_samples`` returns every sequence and
+    sequences whose scores tie to about 1e-6. ``precision="bf16"``: "fast" with the terminal
+    value's hidden-to-hidden layers in bfloat16 (``FeatureMajorMLP``), where most of a plan's
+    FLOPs are: Q'(s_H, mu'(s_H)) off by about 1e-3 relative, so labels can differ between
+    sequences whose scores are that close. ``keep_samples`` returns every sequence and
     score (tests, diagnostics).
     """
 
@@ -93,14 +96,16 @@ def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: 
 
 @torch.no_grad()
 def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldModel,
-                    gamma: float, value: StateValue | None, fast: bool = False) -> torch.Tensor:
+                    gamma: float, value: StateValue | None, fast: bool = False,
+                    value_dtype: torch.dtype | None = None) -> torch.Tensor:
     """Scores [B, K] of action sequences [B, K, H, A] rolled out from states [B, S];
-    ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast"."""
+    ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast";
+    ``value_dtype`` (with ``fast``): the terminal value's hidden layers in that dtype."""
     b, k, horizon, a_dim = sequences.shape
     s = states.unsqueeze(1).expand(b, k, states.shape[-1]).reshape(b * k, -1)
     acts = sequences.reshape(b * k, horizon, a_dim)
     if fast:
-        roll = imagine_fast(model, s, gamma, horizon, acts, value)
+        roll = imagine_fast(model, s, gamma, horizon, acts, value, value_dtype=value_dtype)
     else:
         roll = imagine(model, s, gamma, horizon, actions=acts, value=value)
     return roll.total(gamma, horizon).view(b, k)
@@ -154,7 +159,8 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
         if st.include_policy:
             seqs[:, :1] = policy_sequence(states, st.horizon, model, actor_t)
     value = StateValue(actor_t, critic_t) if st.terminal_value else None
-    scores = score_sequences(states, seqs, model, st.gamma, value, st.precision == "fast")
+    scores = score_sequences(states, seqs, model, st.gamma, value, st.precision != "exact",
+                             torch.bfloat16 if st.precision == "bf16" else None)
     best_score, best = scores.max(1)
     action = seqs[torch.arange(n, device=states.device), best, 0]
     return PlanResult(action, best_score, scores if st.keep_samples else None,

@@ -77,13 +77,14 @@ def imagine(model: WorldModel, obs: torch.Tensor, gamma: float, horizon: int, *,
 @torch.no_grad()
 def imagine_fast(model: WorldModel, obs: torch.Tensor, gamma: float, horizon: int,
                  actions: torch.Tensor, value: StateValue | None = None,
-                 rows: int = ROWS) -> Rollout:
+                 rows: int = ROWS, value_dtype: torch.dtype | None = None) -> Rollout:
     """:func:`imagine` for open-loop ``actions`` [N, H, A] through the feature-major folded
     model and value (``WorldModel.feature_major``, ``StateValue.feature_major``): the same
-    rollout up to float rounding, for the planner's fast precision."""
+    rollout up to float rounding, for the planner's fast precision; ``value_dtype``: the
+    value's hidden layers in that dtype (precision bf16)."""
     n, s_dim = obs.shape
     step = model.feature_major()
-    value_t = value.feature_major() if value is not None else None
+    value_t = value.feature_major(value_dtype) if value is not None else None
     acts = actions.permute(1, 2, 0).contiguous()             # [H, A, N]
     obs_t = obs.t()
     kw = {"dtype": obs.dtype, "device": obs.device}
