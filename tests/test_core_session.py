@@ -376,3 +376,12 @@ def test_decoupled_bookkeeping_at_arrival_updates_capped_at_one_per_transition(t
                                                      "pretrain_episodes": 1, "resume": True}),
                 SPACES, [""], out_dir=tmp_path, log=Lines(), lockstep=False)
     assert r.owed == 30 and r.agent.critic_steps == 60 and len(r.agent.buffer) == 90
+
+
+@pytest.mark.parametrize("native,warned", [(False, True), (True, False)])
+def test_bf16_planner_without_bf16_units_is_warned_about(tmp_path, monkeypatch, native, warned):
+    from gtmbmf_ros.core import session as session_mod
+    monkeypatch.setattr(session_mod, "bf16_matmul_native", lambda device: native)
+    s = make(tmp_path, plan_precision="bf16")
+    assert ("plan_precision bf16" in s.log.text("warning")) is warned
+    assert "plan_precision" not in make(tmp_path / "fast", plan_precision="fast").log.text()

@@ -27,3 +27,15 @@ def resolve_device(name: str) -> torch.device:
             raise ValueError(f"device {name!r}: this machine has {count} CUDA device"
                              f"{'s' if count != 1 else ''} (cuda:0 .. cuda:{count - 1})")
     return device
+
+
+def bf16_matmul_native(device: torch.device) -> bool:
+    """Whether bfloat16 matmuls run on dedicated units here (CUDA, or a CPU with AMX or
+    AVX512-BF16); elsewhere torch emulates them, slower than float32 (plan_precision=bf16)."""
+    if device.type != "cpu":
+        return True
+    checks = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")
+    try:
+        return any(getattr(torch.cpu, c)() for c in checks if hasattr(torch.cpu, c))
+    except RuntimeError:
+        return False

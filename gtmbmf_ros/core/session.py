@@ -37,6 +37,7 @@ from .bookkeeping import SourceState, check_sequence
 from .checkpoint import (FORMAT, CheckpointError, CheckpointWriteError, load_checkpoint,
                          save_checkpoint, stale_temps)
 from .config import Config, spec_by_name, to_dict
+from .device import bf16_matmul_native
 from .episodes import Episode, EpisodePlan
 from .policy import actor_meta
 from .records import (DEFAULT_SOURCE, ActorWeights, Due, EnvSpaces, Log,  # noqa: F401 (API)
@@ -91,6 +92,10 @@ class Session:
                              f"{self.ckpt_path.name} is intact)")
             tmp.unlink(missing_ok=True)
         self.agent = Agent(*spaces, cfg, seed=tc.seed)
+        if cfg.planner.plan_precision == "bf16" and not bf16_matmul_native(self.agent.device):
+            self.log.warning("plan_precision bf16: this CPU has no bfloat16 matmul units (AMX, "
+                             "AVX512-BF16), so the planner runs slower than with "
+                             "plan_precision fast")
         self.sources = {name: Source(name, EpisodePlan(tc)) for name in sources}
         self.weights_every = weights_every
         self.weights_period_s = weights_period_s    # None: by update count only
