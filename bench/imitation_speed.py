@@ -145,9 +145,11 @@ class Run:
         return len(clock) / sum(clock[h] / self.steps[h] for h in clock)
 
 
-def matmul_peak(n: int = 256, reps: int = 200) -> float:
-    """GFLOP/s of an n x n x n float32 matmul on this thread (best of 5, CPU time)."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
+def matmul_peak(n: int = 256, reps: int = 200, dtype: torch.dtype = torch.float32,
+                m: int | None = None) -> float:
+    """GFLOP/s of an (m or n) x n x n matmul in ``dtype`` on this thread (best of 5, CPU
+    time)."""
+    a, b = torch.randn(m or n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     a @ b
     best = float("inf")
     for _ in range(5):
@@ -155,7 +157,7 @@ def matmul_peak(n: int = 256, reps: int = 200) -> float:
         for _ in range(reps):
             a @ b
         best = min(best, (time.thread_time() - t0) / reps)
-    return 2 * n ** 3 / best / 1e9
+    return 2 * (m or n) * n * n / best / 1e9
 
 
 def compile_check(state: dict, cfg: Config, reps: int = 20) -> None:
@@ -353,12 +355,13 @@ def main() -> None:
     variants = parse_variants(args.variants) if args.variants else VARIANTS
     runs = [Run(name, load_config(CONFIG, over), state, old if name == BASELINE else None)
             for name, over in variants.items()]
-    peaks = []
+    peaks, peaks_bf16 = [], []
     for r in range(args.rounds):
         for h in horizons:
             for run in runs:
                 run.run(h, args.steps)
         peaks.append(matmul_peak())
+        peaks_bf16.append(matmul_peak(dtype=torch.bfloat16, m=8192, reps=20))
         print(f"round {r + 1}/{args.rounds} done ({time.perf_counter() - t0:.0f} s wall)",
               flush=True)
     ref = next(r for r in runs if r.name == BASELINE)
@@ -378,7 +381,9 @@ def main() -> None:
         print(f"  {run.name}: CPU s per env step by H: " + ", ".join(
             f"H{h} {run.cpu[h] / run.steps[h]:.3f}" for h in horizons))
     print(f"matmul peak, one thread, float32 256x256x256: {statistics.median(peaks):.0f} GFLOP/s "
-          f"(median of {args.rounds} rounds, each the best of 5, CPU time)")
+          f"(median of {args.rounds} rounds, each the best of 5, CPU time); bfloat16 "
+          f"8192x256x256 (the terminal value's hidden layer at B x K = 8,192): "
+          f"{statistics.median(peaks_bf16):.0f} GFLOP/s")
 
 
 if __name__ == "__main__":

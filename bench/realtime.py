@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/realtime.py [--seeds 5] [--methods gtmbmf,ddpg]
                                        [--robot-seconds 90] [--out runs/realtime]
+                                       [--set NAME=VALUE ...]
 
 (re-runs itself inside tools/in_netns.sh). Per (method, seed): the 4-process graph of
 bench/rt_graph.py with config/pendulum_realtime.yaml, i.e. the shipped pendulum GT-Mb-Mf
@@ -113,6 +114,7 @@ def run_one(method: str, seed: int, a: argparse.Namespace, out: Path) -> dict:
               "eval_episodes": a.eval_episodes, "out_dir": str(run_dir / "run")}
     if method == "ddpg":
         shared["algo"] = "ddpg"
+    shared.update(a.set)                 # --set: a variant of the shipped config (own --out)
     params = write_params(run_dir / "params.yaml", shared, {
         "sim": {"lockstep": False, "control_rate": RATE, "wait_for_recorder": True},
         "learner": {"exit_when_done": False},
@@ -251,7 +253,12 @@ def main() -> None:
     ap.add_argument("--eval-drain-s", type=float, default=600.0,
                     help="after the robot stopped, wait this long for the evaluator's queue")
     ap.add_argument("--out", type=Path, default=REPO / "runs" / "realtime")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override a /** value of the shipped file for every method, e.g. "
+                    "--set plan_every=4 (repeatable; give the variant its own --out)")
     a = ap.parse_args()
+    import yaml
+    a.set = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)}
     ensure_netns(__file__)
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))   # finally-blocks end the graph
     methods = a.methods.split(",")
