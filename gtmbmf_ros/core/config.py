@@ -127,8 +127,10 @@ class PlannerConfig:
                                "value unchanged; labels can differ only between sequences "
                                "whose scores tie to ~1e-6); bf16: fast with the terminal "
                                "value's hidden-to-hidden layers in bfloat16 (Q' off by ~1e-3 "
-                               "relative; several times cheaper where bfloat16 matmuls are "
-                               "native: AMX / AVX512-BF16 CPUs, GPUs; slower elsewhere).",
+                               "relative, which moves 30-45 % of the labels of a trained "
+                               "agent to near-best sequences; the value about 1.6x cheaper "
+                               "where bfloat16 matmuls are native: AMX / AVX512-BF16 CPUs, "
+                               "GPUs; slower elsewhere).",
                                choices=PLAN_PRECISION)
 
 

@@ -35,8 +35,9 @@ class PlannerSettings:
     label can differ from ``"exact"`` (the reference, reproducible to the bit) only between
     sequences whose scores tie to about 1e-6. ``precision="bf16"``: "fast" with the terminal
     value's hidden-to-hidden layers in bfloat16 (``FeatureMajorMLP``), where most of a plan's
-    FLOPs are: Q'(s_H, mu'(s_H)) off by about 1e-3 relative, so labels can differ between
-    sequences whose scores are that close. ``keep_samples`` returns every sequence and
+    FLOPs are: Q'(s_H, mu'(s_H)) off by about 1e-3 relative, i.e. by tenths once the critic
+    has learned, so labels move between sequences whose scores are that close (30-45 % of
+    them on trained pendulum agents). ``keep_samples`` returns every sequence and
     score (tests, diagnostics).
     """
 
