@@ -1,7 +1,8 @@
 """Issue-16 bench: the cost of GT-Mb-Mf's imitation stage, old config vs new, in one process.
 
     .venv/bin/python bench/imitation_speed.py [--steps 6] [--rounds 2] [--horizons 10,7,4,1]
-        [--baseline-rev c842707] [--labels 40]
+        [--baseline-rev c842707] [--labels 40] [--profile]
+        [--variants "fast pe4:plan_precision=fast,plan_every=4;..."]
 
 Every variant starts from the same agent state (the shipped pendulum config after its 400
 pre-training steps, trained here once) and then runs real imitation-stage env steps (act, env
@@ -16,7 +17,9 @@ called the way that revision's Agent.plan called it); every other variant runs t
 code. In the same run: the one-thread float32 matmul peak (256x256x256) and each variant's
 planner GFLOP/s (the FLOPs of its rollouts and terminal values over the CPU time of its
 planner calls). ``--labels N``: on N imitation plans (H 10 down to 1) of the new config, how
-often precision=fast picks the same label as precision=exact. ``--compile``: torch.compile of
+often precision=fast picks the same label as precision=exact. ``--profile``: where one planner call's CPU time goes (c842707's code, this code's exact,
+fast and bf16 precision) at H 10 and 1, and the rest of an env step's update. ``--compile``:
+torch.compile of
 the model step (inductor, needs a C++ compiler): compile time and per-step cost next to the
 eager step and precision=fast's feature-major step, 8,192 rows (B 64 x K 128).
 """
@@ -142,9 +145,11 @@ class Run:
         return len(clock) / sum(clock[h] / self.steps[h] for h in clock)
 
 
-def matmul_peak(n: int = 256, reps: int = 200) -> float:
-    """GFLOP/s of an n x n x n float32 matmul on this thread (best of 5, CPU time)."""
-    a, b = torch.randn(n, n), torch.randn(n, n)
+def matmul_peak(n: int = 256, reps: int = 200, dtype: torch.dtype = torch.float32,
+                m: int | None = None) -> float:
+    """GFLOP/s of an (m or n) x n x n matmul in ``dtype`` on this thread (best of 5, CPU
+    time)."""
+    a, b = torch.randn(m or n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
     a @ b
     best = float("inf")
     for _ in range(5):
@@ -152,7 +157,7 @@ def matmul_peak(n: int = 256, reps: int = 200) -> float:
         for _ in range(reps):
             a @ b
         best = min(best, (time.thread_time() - t0) / reps)
-    return 2 * n ** 3 / best / 1e9
+    return 2 * (m or n) * n * n / best / 1e9
 
 
 def compile_check(state: dict, cfg: Config, reps: int = 20) -> None:
@@ -186,6 +191,70 @@ def compile_check(state: dict, cfg: Config, reps: int = 20) -> None:
         f"{k} {statistics.median(v) * 1e3:.2f}" for k, v in cost.items()))
 
 
+def profile_parts(state: dict, cfg: Config, old: types.ModuleType | None,
+                  reps: int = 8) -> None:
+    """CPU ms of the planner's parts for B 64 x K 128 start rows, medians of ``reps``."""
+    from gtmbmf_ros.core.networks import StateValue
+    from gtmbmf_ros.core.planner import perturb_sequence, policy_sequence, sample_sequences
+    from gtmbmf_ros.core.rollout import imagine, imagine_fast
+    env = make_env(cfg.trainer.env_id, seed=0)
+    agent = Agent(*env_spaces(env), cfg, seed=0)
+    agent.load_state_dict(copy.deepcopy(state))
+    a, rng = agent, np.random.default_rng(0)
+    b, k = cfg.planner.plan_batch, cfg.planner.num_samples
+    states = a.buffer.sample(b, rng).obs
+    value = StateValue(a.actor_t, a.critic_t)
+    for h in (10, 1):
+        seqs = sample_sequences(b, k, h, a.low, a.high)
+        rows = states.unsqueeze(1).expand(b, k, 3).reshape(b * k, 3)
+        acts = seqs.reshape(b * k, h, -1)
+        parts = {
+            "sampling + mu's own rollout": lambda: perturb_sequence(
+                policy_sequence(states, h, a.model, a.actor), k // 2, 0.3, a.low, a.high),
+            "exact: model rollout": lambda: imagine(a.model, rows, 0.99, h, actions=acts),
+            "exact: rollout + terminal value": lambda: imagine(a.model, rows, 0.99, h,
+                                                               actions=acts, value=value),
+            "fast: model rollout": lambda: imagine_fast(a.model, rows, 0.99, h, acts),
+            "fast: rollout + terminal value": lambda: imagine_fast(a.model, rows, 0.99, h, acts,
+                                                                   value),
+            "bf16: rollout + terminal value": lambda: imagine_fast(
+                a.model, rows, 0.99, h, acts, value, value_dtype=torch.bfloat16),
+        }
+        if old is not None:
+            parts["c842707: model rollout"] = lambda: old.score_sequences(
+                states, seqs, a.model, a.actor_t, a.critic_t, 0.99, False)
+            parts["c842707: rollout + terminal value"] = lambda: old.score_sequences(
+                states, seqs, a.model, a.actor_t, a.critic_t, 0.99, True)
+        cost = {name: [] for name in parts}
+        with torch.no_grad():
+            for _ in range(reps):
+                for name, f in parts.items():
+                    c0 = time.thread_time()
+                    f()
+                    cost[name].append(time.thread_time() - c0)
+        print(f"planner parts at H {h}, {b * k} rows, CPU ms: " + "; ".join(
+            f"{name} {statistics.median(v) * 1e3:.1f}" for name, v in cost.items()))
+    a.schedule.set(stage=2, horizon=5)
+    a.cfg.planner.plan_every = a.cfg.learn.updates_per_step       # one planner call per step
+    plan_fn, spent = a.plan, []
+
+    def timed(s):
+        c0 = time.thread_time()
+        out = plan_fn(s)
+        spent.append(time.thread_time() - c0)
+        return out
+
+    a.plan = timed
+    total = []
+    for _ in range(reps):
+        c0 = time.thread_time()
+        a.update()
+        total.append(time.thread_time() - c0)
+    print(f"the rest of an env step's update (4 critic + 4 imitation steps, targets, soft "
+          f"updates, 1 model step), CPU ms: "
+          f"{statistics.median([t - p for t, p in zip(total, spent)]) * 1e3:.1f}")
+
+
 def pretrained_state(cfg: Config) -> dict:
     """The agent after the config's stage 1 (random steps, then DDPG), as the trainer runs it."""
     env = make_env(cfg.trainer.env_id, seed=0)
@@ -204,8 +273,9 @@ def pretrained_state(cfg: Config) -> dict:
     return agent.state_dict()
 
 
-def label_agreement(cfg: Config, state: dict, plans: int) -> None:
-    """precision=fast vs exact on the same sampled sequences of real imitation plans."""
+def label_agreement(cfg: Config, state: dict, plans: int, precision: str = "fast") -> None:
+    """``precision`` (fast or bf16) vs exact on the same sampled sequences of real imitation
+    plans."""
     env = make_env(cfg.trainer.env_id, seed=0)
     agent = Agent(*env_spaces(env), cfg, seed=0)
     agent.load_state_dict(copy.deepcopy(state))
@@ -222,17 +292,28 @@ def label_agreement(cfg: Config, state: dict, plans: int) -> None:
         exact = plan(states, st, agent.model, agent.actor, agent.actor_t, agent.critic_t,
                      agent.gen)
         agent.gen.set_state(g)
-        fast = plan(states, PlannerSettings(**{**vars(st), "precision": "fast"}), agent.model,
+        fast = plan(states, PlannerSettings(**{**vars(st), "precision": precision}), agent.model,
                     agent.actor, agent.actor_t, agent.critic_t, agent.gen)
         equal = (exact.action == fast.action).all(1)
         same += int(equal.sum())
         total += states.shape[0]
         diffs.append(float((exact.best_score - fast.best_score).abs().max()))
         moved += (exact.action - fast.action).abs().max(1).values[~equal].tolist()
-    print(f"labels: precision=fast picked the exact label for {same} of {total} start states "
+    print(f"labels: precision={precision} picked the exact label for {same} of {total} start states "
           f"({plans} plans, H 10..1); largest |best-score difference| {max(diffs):.2e}; "
           f"where the label differs, it moved by {np.mean(moved) if moved else 0:.3f} on "
           f"average (action range {float(agent.high[0] - agent.low[0]):g})")
+
+
+def parse_variants(text: str) -> dict[str, dict]:
+    """Today's two rows plus 'name:key=value,...' overrides of today's config."""
+    import yaml
+    out = {k: VARIANTS[k] for k in (BASELINE, "today's config, this code")}
+    for item in filter(None, text.split(";")):
+        name, _, over = item.partition(":")
+        out[name.strip()] = {**TODAY, **{k.strip(): yaml.safe_load(v) for k, v in (
+            kv.split("=", 1) for kv in filter(None, over.split(",")))}}
+    return out
 
 
 def main() -> None:
@@ -244,7 +325,12 @@ def main() -> None:
     ap.add_argument("--labels", type=int, default=0, help="plans for the label check")
     ap.add_argument("--labels-checkpoint", help="a trainer checkpoint.pt whose agent the label "
                     "check uses (default: the agent after stage 1)")
+    ap.add_argument("--labels-precision", default="fast",
+                    help="the precisions the label check compares with exact: fast,bf16")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile")
+    ap.add_argument("--profile", action="store_true", help="also time the planner's parts")
+    ap.add_argument("--variants", help="the variants next to today's, replacing the built-in "
+                    "ones: 'name:key=value,key=value;name2:...' (overrides of today's config)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     horizons = [int(h) for h in args.horizons.split(",")]
@@ -256,19 +342,26 @@ def main() -> None:
         from gtmbmf_ros.core.checkpoint import load_checkpoint
         label_state = (load_checkpoint(args.labels_checkpoint)["agent"]
                        if args.labels_checkpoint else state)
-        label_agreement(load_config(CONFIG, VARIANTS["plan_precision fast"]), label_state,
-                        args.labels)
+        for precision in args.labels_precision.split(","):
+            label_agreement(load_config(CONFIG, VARIANTS["plan_precision fast"]), label_state,
+                            args.labels, precision)
     if args.compile:
         compile_check(state, base)
     old = old_planner(args.baseline_rev)
+    if args.profile:
+        profile_parts(state, base, old)
+    if args.rounds == 0:          # only the extras (--labels, --compile, --profile)
+        return
+    variants = parse_variants(args.variants) if args.variants else VARIANTS
     runs = [Run(name, load_config(CONFIG, over), state, old if name == BASELINE else None)
-            for name, over in VARIANTS.items()]
-    peaks = []
+            for name, over in variants.items()]
+    peaks, peaks_bf16 = [], []
     for r in range(args.rounds):
         for h in horizons:
             for run in runs:
                 run.run(h, args.steps)
         peaks.append(matmul_peak())
+        peaks_bf16.append(matmul_peak(dtype=torch.bfloat16, m=8192, reps=20))
         print(f"round {r + 1}/{args.rounds} done ({time.perf_counter() - t0:.0f} s wall)",
               flush=True)
     ref = next(r for r in runs if r.name == BASELINE)
@@ -288,7 +381,9 @@ def main() -> None:
         print(f"  {run.name}: CPU s per env step by H: " + ", ".join(
             f"H{h} {run.cpu[h] / run.steps[h]:.3f}" for h in horizons))
     print(f"matmul peak, one thread, float32 256x256x256: {statistics.median(peaks):.0f} GFLOP/s "
-          f"(median of {args.rounds} rounds, each the best of 5, CPU time)")
+          f"(median of {args.rounds} rounds, each the best of 5, CPU time); bfloat16 "
+          f"8192x256x256 (the terminal value's hidden layer at B x K = 8,192): "
+          f"{statistics.median(peaks_bf16):.0f} GFLOP/s")
 
 
 if __name__ == "__main__":

@@ -301,3 +301,21 @@ def test_a_short_pendulum_run_with_sac_walks_every_stage_and_resumes(tmp_path):
     assert [(int(r["stage"]), int(r["horizon"])) for r in rows] == [(1, 1), (2, 1), (3, 0)]
     evals = [float(r["eval_return"]) for r in read_csv(tmp_path / "evals.csv")]
     assert len(evals) == 4 and all(np.isfinite(evals))
+
+
+def test_bf16_precision_scores_with_the_soft_value():
+    """precision bf16 with learner sac: the soft value's hidden layers in bfloat16, the scores
+    those of exact to bfloat16's rounding (and not bit-equal: the hidden layers did change)."""
+    torch.manual_seed(1)
+    actor = GaussianActor(3, 1, [32, 32], [-2.0], [2.0])
+    critic_t = Critic(3, 1, [32, 32], twin=True)
+    model = WorldModel(3, 1, [16])
+    states = torch.randn(4, 3)
+    value = SoftStateValue(actor, critic_t, 0.3)
+    got = {}
+    for precision in ("exact", "bf16"):
+        st = PlannerSettings(2, 8, 0.9, [-2.0], [2.0], keep_samples=True, precision=precision)
+        got[precision] = plan(states, st, model, actor, actor, critic_t,
+                              torch.Generator().manual_seed(5), value=value).scores
+    torch.testing.assert_close(got["bf16"], got["exact"], rtol=2e-2, atol=2e-2)
+    assert not torch.equal(got["bf16"], got["exact"])

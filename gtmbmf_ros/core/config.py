@@ -39,7 +39,7 @@ def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = Non
 ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
 LEARNERS = ("ddpg", "sac")
 PLAN_SAMPLING = ("uniform", "policy", "mixed")
-PLAN_PRECISION = ("exact", "fast")
+PLAN_PRECISION = ("exact", "fast", "bf16")
 PLANNERS = ("random", "cem", "mppi")
 DEVICE_FORMS = "auto, cpu, cuda or cuda:N"
 
@@ -169,7 +169,13 @@ class PlannerConfig:
                                "rounding from a model rollout with the normalisers folded "
                                "into the weights (the rollout about 2.5x cheaper, the terminal "
                                "value unchanged; labels can differ only between sequences "
-                               "whose scores tie to ~1e-6).", choices=PLAN_PRECISION)
+                               "whose scores tie to ~1e-6); bf16: fast with the terminal "
+                               "value's hidden-to-hidden layers in bfloat16 (Q' off by ~1e-3 "
+                               "relative, which moves 30-45 % of the labels of a trained "
+                               "agent to near-best sequences; the value about 1.6x cheaper "
+                               "where bfloat16 matmuls are native: AMX / AVX512-BF16 CPUs, "
+                               "GPUs; slower elsewhere).",
+                               choices=PLAN_PRECISION)
 
 
 @dataclass

@@ -43,7 +43,11 @@ class PlannerSettings:
     ``precision="fast"`` rolls the model out feature-major with its normalisers folded into
     the weights (``WorldModel.feature_major``): the same scores up to float rounding, so a
     label can differ from ``"exact"`` (the reference, reproducible to the bit) only between
-    sequences whose scores tie to about 1e-6. ``keep_samples`` returns every sequence and
+    sequences whose scores tie to about 1e-6. ``precision="bf16"``: "fast" with the terminal
+    value's hidden-to-hidden layers in bfloat16 (``FeatureMajorMLP``), where most of a plan's
+    FLOPs are: Q'(s_H, mu'(s_H)) off by about 1e-3 relative, i.e. by tenths once the critic
+    has learned, so labels move between sequences whose scores are that close (30-45 % of
+    them on trained pendulum agents). ``keep_samples`` returns every sequence and
     score (tests, diagnostics). ``method`` and the fields after it: see the module docstring
     and ``PlannerConfig`` (``elite_frac``, ``std`` and ``min_std`` as there).
     """
@@ -133,17 +137,24 @@ def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: 
 @torch.no_grad()
 def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldModel,
                     gamma: float, value: StateValue | SoftStateValue | None,
-                    fast: bool = False) -> torch.Tensor:
+                    fast: bool = False,
+                    value_dtype: torch.dtype | None = None) -> torch.Tensor:
     """Scores [B, K] of action sequences [B, K, H, A] rolled out from states [B, S];
-    ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast"."""
+    ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast";
+    ``value_dtype`` (with ``fast``): the terminal value's hidden layers in that dtype."""
     b, k, horizon, a_dim = sequences.shape
     s = states.unsqueeze(1).expand(b, k, states.shape[-1]).reshape(b * k, -1)
     acts = sequences.reshape(b * k, horizon, a_dim)
     if fast:
-        roll = imagine_fast(model, s, gamma, horizon, acts, value)
+        roll = imagine_fast(model, s, gamma, horizon, acts, value, value_dtype=value_dtype)
     else:
         roll = imagine(model, s, gamma, horizon, actions=acts, value=value)
     return roll.total(gamma, horizon).view(b, k)
+
+
+def _value_dtype(st: "PlannerSettings") -> torch.dtype | None:
+    """The terminal value's hidden-layer dtype under ``st.precision`` (None: float32)."""
+    return torch.bfloat16 if st.precision == "bf16" else None
 
 
 @torch.no_grad()
@@ -253,12 +264,12 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
         value = None
     elif value is None:
         value = StateValue(actor_t, critic_t)
-    fast = st.precision == "fast"
     if st.method != "random":
         return _iterate(states, st, model, actor, actor_t, value, low, high, generator, warm)
     seqs = first_sequences(states, st, st.num_samples, model, actor, actor_t, low, high,
                            generator)
-    scores = score_sequences(states, seqs, model, st.gamma, value, fast)
+    scores = score_sequences(states, seqs, model, st.gamma, value, st.precision != "exact",
+                             _value_dtype(st))
     best_score, best = scores.max(1)
     action = seqs[torch.arange(n, device=states.device), best, 0]
     return PlanResult(action, best_score, scores if st.keep_samples else None,
@@ -285,7 +296,8 @@ def _iterate(states: torch.Tensor, st: PlannerSettings, model: WorldModel, actor
             seqs = gaussian_sequences(warm, max_std, k, low, high, generator)
         else:
             seqs = first_sequences(states, st, k, model, actor, actor_t, low, high, generator)
-        scores = score_sequences(states, seqs, model, st.gamma, value, st.precision == "fast")
+        scores = score_sequences(states, seqs, model, st.gamma, value, st.precision != "exact",
+                                 _value_dtype(st))
         all_seqs.append(seqs)
         all_scores.append(scores)
         mean, std = refit(seqs, scores, st, min_std, max_std)
