@@ -126,6 +126,8 @@ def soak(duration: float, seed: int, out: Path, rss_every: float, warmup: float,
             v for k, v in dropped.items() if k.startswith("dropped/transition/")),
         "stage": int(number(ls.get("stage"), 0)), "episodes": int(number(ls.get("episode"), 0)),
         "updates": int(number(ls.get("updates"), 0)),
+        "forgiven_updates": int(number(ls.get("forgiven_updates"), 0)),
+        "utd": number(ls.get("utd")),
         "evaluations": int(number(es.get("evaluations"), 0)),
         "last_eval": number(es.get("eval_return")),
         "not_ingested": series(not_ingested), "learner_backlog": series(backlog),
@@ -171,7 +173,7 @@ def table(r: dict) -> str:
     for k in ("transitions_lost", "transition_gaps", "observation_gaps", "command_gaps",
               "learner_lost", "dropped", "sim_sent", "learner_ingested", "drained",
               "not_ingested_at_end", "not_ingested", "learner_backlog", "backlog_key",
-              "exit_codes"):
+              "updates", "forgiven_updates", "utd", "exit_codes"):
         lines.append(f"| {k} | {r[k]} |")
     return "\n".join(lines)
 

@@ -29,4 +29,10 @@ keys:
   - {key: lost, units: count, doc: transitions missing (gaps in seq)}
   - {key: broken_episodes, units: count, doc: episodes closed because the stream moved on (sim restart / reset)}
   - {key: refused_params, units: count, doc: parameter changes refused}
+  - {key: utd, units: ratio, doc: "gradient steps per training transition, whole run (the achieved update-to-data ratio)"}
+  - {key: utd_10s, units: ratio, doc: "the same over the last 10 s (inf: updates with no new data; nan: idle)"}
+  - {key: inbox, units: transitions, doc: "received, not yet taken by the training thread"}
+  - {key: backlog, units: count, doc: "decoupled: update() calls owed to received transitions, plus the inbox (bounded by max_owed_updates)"}
+  - {key: forgiven_updates, units: count, doc: "decoupled: owed update() calls dropped over max_owed_updates (never run)"}
+  - {key: weights_age_s, units: s, doc: seconds since the actor was last published}
   - {key: "dropped/<topic>/<cause>", units: count, doc: "messages rejected by the codec, see DropCounter"}

@@ -378,6 +378,43 @@ def test_decoupled_bookkeeping_at_arrival_updates_capped_at_one_per_transition(t
     assert r.owed == 30 and r.agent.critic_steps == 60 and len(r.agent.buffer) == 90
 
 
+def test_decoupled_owed_updates_capped_the_excess_forgiven_and_kept_across_resume(tmp_path):
+    over = {**SMALL, "learning_starts": 20, "pretrain_episodes": 1}
+    s = Session(load_config("config/pendulum.yaml", over), SPACES, [""], out_dir=tmp_path,
+                log=Lines(), lockstep=False, max_owed_updates=25)
+    st = Stream()
+    dues = feed(s, "", st.rows(30) + st.rows(30))
+    a = s.agent
+    # 60 transitions, none updated yet: 25 owed at most, the other 35 forgiven
+    assert len(a.buffer) == 60 and s.owed == 25 and s.forgiven == 35
+    assert s.status()["backlog"] == 25 and s.status()["forgiven_updates"] == 35
+    ck = [d.checkpoint for d in dues if d.checkpoint][-1]
+    assert ck["session"]["owed"] == 25 and ck["session"]["forgiven"] == 35
+    for _ in range(10):
+        assert s.train_step() is not None
+    feed(s, "", st.rows(5))                     # 15 + 5 owed: under the cap, nothing forgiven
+    assert s.owed == 20 and s.forgiven == 35
+    s.max_owed_updates = 8                      # lowered live: in force at once
+    assert s.owed == 8 and s.forgiven == 47
+    s.max_owed_updates = 0                      # no cap: every transition keeps its update
+    feed(s, "", st.rows(25))
+    assert s.owed == 33 and s.forgiven == 47
+    t = [0.0]
+    s.report_every_s = 0.0
+    s.clock = lambda: t[0]
+    t[0] += 1.0
+    assert "47 forgiven" in s.report(force=True)
+    while s.train_step() is not None:           # the ceiling still holds: no extra updates
+        pass
+    assert a.updates == 10 + 33
+    r = Session(load_config("config/pendulum.yaml", {**over, "resume": True}), SPACES, [""],
+                out_dir=tmp_path, log=Lines(), lockstep=False, max_owed_updates=10)
+    saved = ckmod.load_checkpoint(tmp_path / "checkpoint.pt")["session"]
+    assert saved["forgiven"] >= 35 and saved["owed"] > 10
+    # the checkpoint's debt, under the lower cap: the excess forgiven on resume
+    assert r.owed == 10 and r.forgiven == saved["forgiven"] + saved["owed"] - 10
+
+
 @pytest.mark.parametrize("native,warned", [(False, True), (True, False)])
 def test_bf16_planner_without_bf16_units_is_warned_about(tmp_path, monkeypatch, native, warned):
     from gtmbmf_ros.core import session as session_mod

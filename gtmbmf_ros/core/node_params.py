@@ -85,6 +85,11 @@ LEARNER_PARAMS = (
     _learner("weights_period_s", float, 1.0, "decoupled: publish the actor at least this "
              "often while updates run (when weights_every updates take longer).",
              0.01, 3600.0),
+    _learner("max_owed_updates", int, 1000, "decoupled: at most this many update() calls may "
+             "be owed to transitions received; beyond that the excess is forgiven (never run, "
+             "counted as forgiven_updates in learner_status), so a learner slower than the "
+             "robot trails it by a bounded amount and stops soon after it. 0: no cap (every "
+             "transition gets its update, however late).", 0, 1_000_000_000),
     _learner("status_period", float, 1.0, "Seconds between learner_status messages (also the "
              "learner_progress heartbeat).", 0.05, 3600.0),
     _learner("prefill_bags", tuple, (), "Bag folders whose training transitions pre-fill the "

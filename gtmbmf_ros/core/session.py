@@ -76,7 +76,7 @@ class Session:
                  prefill: Iterable[str] = (), log: Log | None = None,
                  clock: Callable[[], float] = time.monotonic, save_config: bool = False,
                  weights_every: int = 10, weights_period_s: float | None = None,
-                 report_every_s: float = REPORT_EVERY_S) -> None:
+                 max_owed_updates: int = 0, report_every_s: float = REPORT_EVERY_S) -> None:
         tc = cfg.trainer
         if len(set(sources)) != len(sources) or not sources:
             raise SessionError(f"sources must be distinct and at least one: {list(sources)}")
@@ -102,6 +102,11 @@ class Session:
         self.report_every_s = report_every_s
         self.weights_version = 0
         self.owed = 0                     # updates owed to ingested transitions (not lockstep)
+        # a cap on the debt (0: none), so that on a CPU slower than the robot the learner
+        # trails it by a bounded number of updates instead of a growing one; what is over
+        # the cap is forgiven (never run) and counted
+        self.forgiven = 0
+        self.max_owed_updates = max_owed_updates
         self.best_eval = float("-inf")
         self.last_eval: tuple[float, int] | None = None     # (mean, env steps)
         self._checkpoint_owed = False
@@ -173,6 +178,7 @@ class Session:
                   "sim_restarts": sum(s.restarts for s in states),
                   "utd": a.critic_steps / a.env_steps if a.env_steps else 0.0,
                   "utd_10s": self.recent_utd(), "backlog": self.owed,
+                  "forgiven_updates": self.forgiven,
                   "weights_age_s": round(self.clock() - self._weights_at, 3), **a.last_losses}
         if len(self.sources) > 1:
             for s in self.sources.values():
@@ -236,12 +242,27 @@ class Session:
             self._update(due)
         else:
             self.owed += 1
+            self._forgive_over_cap()
         if t.done:
             self._end_train_episode(src, due)
         if before != (a.random_phase(), a.schedule.stage):
             due.weights = True
         due.progress = self.progress(source)
         return self._after(due)
+
+    @property
+    def max_owed_updates(self) -> int:
+        return self._max_owed
+
+    @max_owed_updates.setter
+    def max_owed_updates(self, n: int) -> None:
+        self._max_owed = int(n)
+        self._forgive_over_cap()        # a lower cap set live applies now, not at the next row
+
+    def _forgive_over_cap(self) -> None:
+        if 0 < self._max_owed < self.owed:
+            self.forgiven += self.owed - self._max_owed
+            self.owed = self._max_owed
 
     def train_step(self) -> Due | None:
         """One ``update()`` owed to an ingested transition (``lockstep=False``), or None when
@@ -356,6 +377,8 @@ class Session:
             self._finished = due.finished = True
             owed = (f"; {self.owed} updates owed, training on until they have run"
                     if self.owed else "")
+            if self.forgiven:
+                owed += f"; {self.forgiven} updates forgiven over max_owed_updates"
             self.log.info(f"run complete: {self.agent.env_steps} training steps{owed}")
 
     # -- progress line -------------------------------------------------------------------
@@ -378,6 +401,8 @@ class Session:
                 f"H {sch.horizon}, {ev}")
         if not self.lockstep:
             line += f", UTD {self.recent_utd():.2f} (10 s), {self.owed} updates owed"
+            if self.forgiven:
+                line += f" ({self.forgiven} forgiven over the cap)"
         return line
 
     # -- live parameters -----------------------------------------------------------------
@@ -439,6 +464,7 @@ class Session:
                         "best_eval": self.best_eval,
                         "last_eval": list(self.last_eval) if self.last_eval else None,
                         "owed": max(self.owed - len(open_rows), 0),
+                        "forgiven": self.forgiven,
                         "left_out": {source_key(s.name): len(s.state.open_rows)
                                      for s in self.sources.values() if s.state.open_rows},
                         "sources": sources}})
@@ -496,6 +522,8 @@ class Session:
             self.best_eval = float(state.get("best_eval", float("-inf")))
             self.last_eval = tuple(state["last_eval"]) if state.get("last_eval") else None
             self.owed = int(state.get("owed", 0))
+            self.forgiven = int(state.get("forgiven", 0))
+            self._forgive_over_cap()
             wall_s = float(state.get("wall_s", 0.0))
             keep = (int(state["episodes"]), int(state["evals"]))
         except SessionError:

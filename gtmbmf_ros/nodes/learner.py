@@ -68,7 +68,8 @@ class LearnerNode(Node):
             self.session = Session(
                 self.cfg, spaces, list(p["sources"]), lockstep=not p["decoupled"],
                 prefill=p["prefill_bags"], log=log, weights_every=p["weights_every"],
-                weights_period_s=p["weights_period_s"] if p["decoupled"] else None)
+                weights_period_s=p["weights_period_s"] if p["decoupled"] else None,
+                max_owed_updates=p["max_owed_updates"] if p["decoupled"] else 0)
         except (SessionError, ValueError) as exc:   # ValueError: e.g. device cuda, no CUDA
             log.fatal(f"refusing to start: {exc}")
             raise SystemExit(f"learner: refusing to start: {exc}") from None
@@ -122,7 +123,7 @@ class LearnerNode(Node):
             self.params[name] = changes[name]
             if name == "status_period":
                 self.status_timer.timer_period_ns = int(changes[name] * 1e9)
-            elif name == "weights_every" or (name == "weights_period_s"
+            elif name == "weights_every" or (name in ("weights_period_s", "max_owed_updates")
                                              and self.params["decoupled"]):
                 with self.lock:
                     setattr(self.session, name, changes[name])
