@@ -4,6 +4,10 @@ pendulum: GT-Mb-Mf (shipped config) vs our DDPG (same file, algo=ddpg) vs SB3 SA
     .venv/bin/pip install stable-baselines3==2.9.2 torch==2.13.0   # pin torch: no CUDA pull
     .venv/bin/python bench/wallclock.py [--seeds 5] [--methods gtmbmf,ddpg,sac]
                                         [--budget 4000] [--out runs/wallclock]
+                                        [--variants "pe4bf16:plan_every=4,plan_precision=bf16"]
+
+``--variants NAME:k=v,...;...`` adds GT-Mb-Mf with those settings over the config file as
+method ``gtmbmf_NAME`` (interleaved with the others, as any method).
 
 Every method is evaluated after every training episode (200 steps): 10 deterministic episodes
 reset with seed + EVAL_SEED_OFFSET + i, the trainer's protocol (for SB3, as in
@@ -63,13 +67,24 @@ def crossings(rows: list[dict], threshold: float = THRESHOLD) -> tuple[dict | No
     return first, sustained
 
 
+def parse_variants(text: str | None) -> dict[str, dict[str, str]]:
+    """"NAME:k=v,k=v;NAME2:..." -> {"gtmbmf_NAME": {k: v}} (values parsed by the config)."""
+    out = {}
+    for item in filter(None, (text or "").split(";")):
+        name, _, sets = item.partition(":")
+        if not name or not sets:
+            raise SystemExit(f"--variants: {item!r} is not NAME:k=v,...")
+        out[f"gtmbmf_{name}"] = dict(kv.split("=", 1) for kv in sets.split(","))
+    return out
+
+
 def run_ours(method: str, seed: int, budget: int, episodes: int, out: Path,
-             config: str) -> list[dict]:
+             config: str, sets: dict[str, str] | None = None) -> list[dict]:
     from gtmbmf_ros.core.config import load_config
     from gtmbmf_ros.core.episodes import EVAL_SEED_OFFSET
-    from gtmbmf_ros.core.trainer import Trainer, evaluate
+    from gtmbmf_ros.core.trainer import Trainer, evaluate, parse_overrides
 
-    over = {"seed": seed, "total_steps": budget, "eval_every": 0, "checkpoint_every": 0}
+    over = {**parse_overrides([f"{k}={v}" for k, v in (sets or {}).items()]), "seed": seed, "total_steps": budget, "eval_every": 0, "checkpoint_every": 0}
     if method == "ddpg":
         over["algo"] = "ddpg"
     tr = Trainer(load_config(config, over), out, quiet=True)
@@ -144,13 +159,14 @@ def one(method: str, seed: int, a: argparse.Namespace) -> dict:
     else:
         version = "gtmbmf_ros"
         rows = run_ours(method, seed, a.budget, a.eval_episodes, a.out / f"{method}_s{seed}",
-                        a.config)
+                        a.config, parse_variants(a.variants).get(method))
     first, sustained = crossings(rows)
 
     def at(r: dict | None, key: str):
         return None if r is None else r[key]
 
     return {"method": method, "seed": seed, "budget": a.budget,
+            "sets": parse_variants(a.variants).get(method, {}),
             "eval_episodes": a.eval_episodes, "impl": version, "torch": torch.__version__,
             "first_wall_s": at(first, "train_wall_s"), "first_cpu_s": at(first, "train_cpu_s"),
             "first_env_steps": at(first, "env_steps"),
@@ -213,10 +229,13 @@ def main() -> None:
     ap.add_argument("--eval-episodes", type=int, default=10)
     ap.add_argument("--config", default=str(REPO / "config" / "pendulum.yaml"))
     ap.add_argument("--out", type=Path, default=REPO / "runs" / "wallclock")
+    ap.add_argument("--variants", help='GT-Mb-Mf variants: "NAME:k=v,k=v;NAME2:..."')
     ap.add_argument("--one", nargs=2, metavar=("METHOD", "SEED"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     methods = a.methods.split(",")
-    bad = [m for m in methods if m not in METHODS]
+    variants = parse_variants(a.variants)
+    methods += [m for m in variants if m not in methods]
+    bad = [m for m in methods if m not in METHODS and m not in variants]
     if bad:
         ap.error(f"unknown method(s) {bad}; known: {', '.join(METHODS)}")
     a.out.mkdir(parents=True, exist_ok=True)
@@ -235,7 +254,8 @@ def main() -> None:
                 continue
             cmd = [sys.executable, str(Path(__file__).resolve()), "--one", m, str(seed),
                    "--budget", str(a.budget), "--eval-episodes", str(a.eval_episodes),
-                   "--config", a.config, "--out", str(a.out)]
+                   "--config", a.config, "--out", str(a.out)] + \
+                (["--variants", a.variants] if a.variants else [])
             subprocess.run(cmd, check=True)
             r = json.loads(path.read_text())
             print(f"{m} seed {seed}: first eval >= {THRESHOLD:.0f} after "
@@ -251,10 +271,12 @@ def main() -> None:
               f"{fmt(v['first_wall_s'])} s, CPU {fmt(v['first_cpu_s'])} s, steps "
               f"{fmt(v['first_env_steps'])}; sustained wall {fmt(v['sustained_wall_s'])} s, "
               f"steps {fmt(v['sustained_env_steps'])}")
-    if "gtmbmf" in s and "sac" in s:
-        g, sac = s["gtmbmf"]["first_wall_s"]["median"], s["sac"]["first_wall_s"]["median"]
+    for m in [m for m in s if m.startswith("gtmbmf")]:
+        if "sac" not in s:
+            break
+        g, sac = s[m]["first_wall_s"]["median"], s["sac"]["first_wall_s"]["median"]
         ok = g is not None and (sac is None or g <= sac)
-        print(f"target (GT-Mb-Mf's median wall-clock to -200 at most SB3 SAC's): "
+        print(f"target ({m}'s median wall-clock to -200 at most SB3 SAC's): "
               f"{'met' if ok else 'NOT met'} ({g} vs {sac} s)")
     print(f"results in {a.out}/ (per-run JSON, summary.json, summary.csv)")
 
