@@ -88,20 +88,21 @@ def run_ours(method: str, seed: int, budget: int, episodes: int, out: Path,
     if method == "ddpg":
         over["algo"] = "ddpg"
     tr = Trainer(load_config(config, over), out, quiet=True)
-    agent, p = tr.agent, tr.progress
+    agent, plan = tr.agent, tr.session.plan()
     train, ev = Clock(), Clock()
     rows = []
-    while p.env_steps < budget:
+    while (ep := plan.next()) is not None:
+        if ep.eval:                # eval_every 0: only the plan's closing evaluation, if any
+            tr.run_episode(ep, lambda: False)
+            continue
         train.start()
-        tr.run_episode()           # the trainer's own episode loop (act, observe, update)
-        agent.end_episode()
-        p.episode += 1
+        tr.run_episode(ep, lambda: False)   # the trainer's own loop: act, ingest, update
         train.stop()
         ev.start()
         mean, std = evaluate(lambda o: agent.act(o, explore=False), tr.eval_env, episodes,
                              seed + EVAL_SEED_OFFSET, agent.start_episode)
         ev.stop()
-        rows.append({"episode": p.episode, "env_steps": p.env_steps,
+        rows.append({"episode": agent.schedule.episode, "env_steps": agent.env_steps,
                      "train_wall_s": round(train.wall, 3), "train_cpu_s": round(train.cpu, 3),
                      "eval_wall_s": round(ev.wall, 3), "eval_return": mean, "eval_std": std,
                      "stage": agent.schedule.stage})
