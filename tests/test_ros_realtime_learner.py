@@ -67,10 +67,13 @@ def test_realtime_sim_started_first_waits_for_the_learner(ros_env, watcher, tmp_
 
 
 def _mid_episode(probe, min_episode: int) -> dict:
-    return probe.wait_for(lambda: next((t for t in reversed(_train(probe))
-                                        if t["episode"] >= min_episode
-                                        and 50 <= t["step"] <= 150), None), 180,
-                          f"training episode >= {min_episode} under way")
+    """The newest transition seen, once it is in the middle of an episode (>= 50 steps, half
+    a second at 100 Hz, before the episode ends and is checkpointed)."""
+    def newest():
+        train = _train(probe)
+        t = train[-1] if train else None
+        return t if t and t["episode"] >= min_episode and 50 <= t["step"] <= 150 else None
+    return probe.wait_for(newest, 180, f"training episode >= {min_episode} under way")
 
 
 def test_realtime_learner_stops_and_dies_mid_run(ros_env, watcher, tmp_path):
@@ -104,7 +107,10 @@ def test_realtime_learner_stops_and_dies_mid_run(ros_env, watcher, tmp_path):
     ep = _mid_episode(watcher, max(t["episode"] for t in _train(watcher)) + 1)
     sigkill(learner)
     ck = load_checkpoint(tmp_path / "checkpoint.pt")["session"]["sources"]["."]
-    assert ck["train_episodes"] <= ep["episode"], (ck, ep)
+    # whole episodes only, none the robot had not finished (it steps on after the kill, so
+    # the newest episode seen since is an upper bound)
+    assert ck["train_steps"] == ck["train_episodes"] * EP_LEN, ck
+    assert ck["train_episodes"] <= max(t["episode"] for t in _train(watcher)), (ck, ep)
     learner = ros_env.spawn_node("gtmbmf_ros.nodes.learner", resume)
     latest(watcher, "sim_status", lambda s: int(s["learner_restarts"]) >= 1, 180,
            "the sim following the restarted learner's count")
