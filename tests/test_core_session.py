@@ -140,6 +140,23 @@ def test_set_params_validates_the_batch_once_and_applies_it(tmp_path):
         s.agent.set_param("horizon", 2)           # not a config field to set behind its back
 
 
+def test_a_horizon_change_is_checked_once(tmp_path, monkeypatch):
+    """The stage/H combination (and the 0..50 range) is judged once per batch, by
+    Schedule.check, whether the batch is accepted or refused."""
+    s = make(tmp_path, horizon=3)
+    feed(s, "", Stream().rows(25))
+    calls = []
+    real = type(s.agent.schedule).check
+    monkeypatch.setattr(type(s.agent.schedule), "check",
+                        lambda self, *a, **k: calls.append((a, k)) or real(self, *a, **k))
+    for changes, ok in [({"horizon": 2}, True), ({"horizon": 51}, False),
+                        ({"stage": 2, "horizon": 1, "tau": 0.02}, True), ({"tau": 0.03}, True)]:
+        calls.clear()
+        assert (s.set_params(changes) is None) is ok, changes
+        assert len(calls) == (1 if "horizon" in changes else 0), (changes, calls)
+    assert s.live() == {"stage": 2, "horizon": 1}
+
+
 # -- bookkeeping and whole-episode checkpoints -----------------------------------------------
 def test_two_sources_interleaved_checkpoint_holds_whole_episodes_only(tmp_path):
     s = make(tmp_path, sources=("/a", "/b"), checkpoint_every=1)

@@ -124,13 +124,17 @@ class Schedule:
         return None
 
     def set(self, stage: int | None = None, horizon: int | None = None) -> None:
-        """Apply an external change; raises ValueError (nothing changes) if inconsistent.
-
-        Setting horizon 0 during stage 2 ends imitation (stage 3), as the schedule would.
-        """
+        """Check and apply an external change; raises ValueError (nothing changes) if
+        inconsistent. Setting horizon 0 during stage 2 ends imitation (stage 3), as the
+        schedule would."""
         reason = self.check(stage, horizon)
         if reason:
             raise ValueError(reason)
+        self.apply(stage, horizon)
+
+    def apply(self, stage: int | None = None, horizon: int | None = None) -> None:
+        """Apply a change that :meth:`check` has accepted (``Session.set_params`` validates
+        the whole batch first, so the combination is checked once)."""
         self.state.stage, self.state.horizon = self._resolve(stage, horizon)
         self.state.since_change = 0
         self.state.change_step = self.state.env_steps

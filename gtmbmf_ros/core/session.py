@@ -411,7 +411,7 @@ class Session:
             if name not in sched:
                 self.agent.set_param(name, list(value) if isinstance(value, tuple) else value)
         if sched:
-            sch.set(**sched)
+            sch.apply(**sched)                 # checked above, with the rest of the batch
             self.log.info(f"schedule set from outside: stage {sch.stage}, H {sch.horizon}")
             self._sync_live()
         return None
