@@ -214,11 +214,11 @@ def test_restarted_and_lossy_streams(tmp_path):
 def test_evaluation_blocks_and_finish(tmp_path):
     s = make(tmp_path, eval_every=1, eval_episodes=2, total_steps=50)
     st = Stream()
-    assert s.plan().next().eval                          # an evaluation block first
+    assert s.episode_plan().next().eval                          # an evaluation block first
     feed(s, "", st.rows(10, eval=True) + st.rows(10, eval=True))
-    assert len(read_csv(tmp_path / "evals.csv")) == 1 and not s.plan().next().eval
+    assert len(read_csv(tmp_path / "evals.csv")) == 1 and not s.episode_plan().next().eval
     dues = feed(s, "", st.rows(25))
-    assert s.plan().eval_due and not dues[-1].checkpoint  # the checkpoint waits for the eval
+    assert s.episode_plan().eval_due and not dues[-1].checkpoint  # the checkpoint waits for the eval
     dues = feed(s, "", st.rows(10, eval=True) + st.rows(10, eval=True))
     assert dues[-1].checkpoint is not None and dues[-1].evaluation["eval_return"] < 0
     dues = feed(s, "", st.rows(25) + st.rows(10, eval=True) + st.rows(10, eval=True))
@@ -270,7 +270,7 @@ def test_resume_continues_counts_logs_and_wall_time(tmp_path):
     t[0] = 5.0                                             # another process, another clock
     r = make(tmp_path, clock=lambda: t[0], resume=True)
     assert len(r.agent.buffer) == 50 and r.agent.env_steps == 50
-    assert r.plan().train_episodes == 2 and r.progress("").ingested == 50
+    assert r.episode_plan().train_episodes == 2 and r.progress("").ingested == 50
     assert [int(x["episode"]) for x in read_csv(tmp_path / "episodes.csv")] == [0, 1]
     t[0] += 2.0
     assert r.wall_s() == pytest.approx(42.0)               # continues, does not restart
@@ -295,7 +295,7 @@ def test_v1_checkpoints_resume(tmp_path):
                                                                     "best_eval": -1.0}})
     _as_v1(tmp_path / "a" / "checkpoint.pt")
     r = make(tmp_path / "a", resume=True)
-    assert (r.plan().train_episodes, r.plan().train_steps, len(r.agent.buffer)) == (2, 50, 50)
+    assert (r.episode_plan().train_episodes, r.episode_plan().train_steps, len(r.agent.buffer)) == (2, 50, 50)
     # the learner's v1 payload, saved in the middle of an episode (its close() did that)
     feed(s, "", st.rows(25, last=False)[:7])
     full = s.agent.state_dict()

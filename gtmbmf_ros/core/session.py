@@ -57,7 +57,7 @@ UTD_WINDOW_S, UTD_SAMPLE_S = 10.0, 0.5
 @dataclass
 class Source:
     name: str
-    plan: EpisodePlan
+    episode_plan: EpisodePlan
     state: SourceState = field(default_factory=SourceState)
 
 
@@ -129,13 +129,13 @@ class Session:
         self._live = self.live()
 
     # -- reading -------------------------------------------------------------------------
-    def plan(self, source: str = DEFAULT_SOURCE) -> EpisodePlan:
+    def episode_plan(self, source: str = DEFAULT_SOURCE) -> EpisodePlan:
         """Which episode the source runs next (the trainer follows it; a sim has its own)."""
-        return self.sources[source].plan
+        return self.sources[source].episode_plan
 
     @property
     def finished(self) -> bool:
-        return all(s.plan.next() is None for s in self.sources.values())
+        return all(s.episode_plan.next() is None for s in self.sources.values())
 
     def wall_s(self) -> float:
         """Seconds of training so far, across resumes."""
@@ -148,14 +148,14 @@ class Session:
 
     def progress(self, source: str) -> SourceProgress:
         src = self.sources[source]
-        st, plan = src.state, src.plan
-        episodes, steps = plan.train_episodes, plan.train_steps
+        st, order = src.state, src.episode_plan
+        episodes, steps = order.train_episodes, order.train_steps
         if st.open_episode is not None and not st.open_eval:
             episodes, steps = episodes + 1, steps + st.ep_length
             every = self.cfg.trainer.eval_every
             eval_due = bool(every) and episodes % every == 0
         else:
-            eval_due = plan.eval_due
+            eval_due = order.eval_due
         return SourceProgress(st.ingested, self.agent.schedule.episode, episodes, steps,
                               eval_due)
 
@@ -218,9 +218,9 @@ class Session:
         elif st.open_episode is not None and (
                 (t.episode, t.eval) != (st.open_episode, st.open_eval) or t.step == 0):
             self._close_broken(src, due)         # reset, or the sim started it again
-        if not t.eval and (st.eval_returns or src.plan.eval_due):
+        if not t.eval and (st.eval_returns or src.episode_plan.eval_due):
             self._drop_partial_eval(src, "its source went on training")
-            src.plan.skip_pending_eval()
+            src.episode_plan.skip_pending_eval()
         st.open_episode, st.open_eval = t.episode, t.eval
         st.ep_return += t.reward
         st.ep_length += 1
@@ -300,8 +300,8 @@ class Session:
             self.log.warning(f"{source_key(src.name)}: discarding a partial evaluation block "
                              f"({len(st.eval_returns)} episodes): {why}")
         st.eval_returns = []
-        if src.plan.eval_due:        # the whole block is run again
-            src.plan.resume(src.plan.train_episodes, src.plan.train_steps, True)
+        if src.episode_plan.eval_due:        # the whole block is run again
+            src.episode_plan.resume(src.episode_plan.train_episodes, src.episode_plan.train_steps, True)
 
     def _end_train_episode(self, src: Source, due: Due) -> None:
         st, a, sch = src.state, self.agent, self.agent.schedule
@@ -310,7 +310,7 @@ class Session:
                "wall_s": round(self.wall_s(), 3), "source": src.name}
         self.episodes.write(row)
         a.end_episode()
-        src.plan.done(Episode(False, src.plan.train_episodes, 0), st.ep_length)
+        src.episode_plan.done(Episode(False, src.episode_plan.train_episodes, 0), st.ep_length)
         st.close_episode()
         due.episode = row
         self.log.info(f"episode {row['episode']} return {row['return']:8.1f} stage "
@@ -325,13 +325,13 @@ class Session:
         st, a, sch = src.state, self.agent, self.agent.schedule
         st.eval_returns.append(st.ep_return)
         st.close_episode()
-        src.plan.done(Episode(True, src.plan.eval_blocks, 0), 0)
+        src.episode_plan.done(Episode(True, src.episode_plan.eval_blocks, 0), 0)
         n = self.cfg.trainer.eval_episodes
         if len(st.eval_returns) < n:
             return
         returns, st.eval_returns = st.eval_returns, []
-        if src.plan.eval_due:       # a block the plan had only partly counted
-            src.plan.skip_pending_eval()
+        if src.episode_plan.eval_due:       # a block the episode plan had only partly counted
+            src.episode_plan.skip_pending_eval()
         mean, std = float(np.mean(returns)), float(np.std(returns))
         row = {"episode": sch.episode, "env_steps": a.env_steps, "eval_return": mean,
                "eval_std": std, "stage": sch.stage, "horizon": sch.horizon,
@@ -347,7 +347,7 @@ class Session:
     def _at_rest(self, src: Source, due: Due) -> None:
         """Between two of the source's episodes: an owed checkpoint is taken once the
         evaluation block that follows a training episode is done (so it includes it)."""
-        if src.plan.eval_due:
+        if src.episode_plan.eval_due:
             return
         if self._checkpoint_owed:
             self._checkpoint_owed = False
@@ -426,7 +426,7 @@ class Session:
         buffer = agent.pop("buffer")           # already a fresh copy
         sources = {}
         for s in self.sources.values():
-            sources[source_key(s.name)] = {**s.plan.state_dict(),
+            sources[source_key(s.name)] = {**s.episode_plan.state_dict(),
                                            "ingested": s.state.ingested - len(s.state.open_rows)}
         payload = copy.deepcopy({
             "config": to_dict(self.cfg),
@@ -490,7 +490,7 @@ class Session:
             self.agent.load_state_dict(payload["agent"])
             for name, src in self.sources.items():
                 s = saved[source_key(name)]
-                src.plan.load_state_dict(s)
+                src.episode_plan.load_state_dict(s)
                 src.state.ingested = int(s["ingested"])
             self.weights_version = int(state.get("weights_version", 0))
             self.best_eval = float(state.get("best_eval", float("-inf")))

@@ -95,7 +95,7 @@ class Trainer:
         update each, lockstep). False if ``stop`` cut it short."""
         s, agent = self.session, self.agent
         env = self.eval_env if ep.eval else self.env
-        left = s.plan().steps_left()
+        left = s.episode_plan().steps_left()
         obs, _ = env.reset(seed=ep.seed)
         agent.start_episode()
         step, done = 0, False
@@ -135,11 +135,11 @@ class Trainer:
         from tqdm import tqdm
 
         s, tc, stop = self.session, self.cfg.trainer, stop or (lambda: False)
-        self._bar = tqdm(total=tc.total_steps, initial=s.plan().train_steps,
+        self._bar = tqdm(total=tc.total_steps, initial=s.episode_plan().train_steps,
                          disable=self.quiet, unit="step", dynamic_ncols=True, file=sys.stdout)
         stopped = False
         try:
-            while (ep := s.plan().next()) is not None:
+            while (ep := s.episode_plan().next()) is not None:
                 if not self.run_episode(ep, stop) or stop():
                     stopped = True
                     break

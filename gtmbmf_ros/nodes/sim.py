@@ -43,7 +43,7 @@ class SimNode(Node):
                      "act_dim": env.action_space.shape[0]}
         self.low, self.high = env.action_space.low, env.action_space.high
         self.dt = step_seconds(env)
-        self.plan = EpisodePlan(tc)
+        self.episode_plan = EpisodePlan(tc)
         self.drops = DropCounter(lambda m: self.get_logger().warning(m))
         self.schemas = {n: load_schema(n) for n in
                         ("observation", "command", "reward", "transition", "episode",
@@ -105,9 +105,9 @@ class SimNode(Node):
 
     # -- episodes ------------------------------------------------------------------------
     def start_episode(self) -> None:
-        self.episode = self.plan.next()
+        self.episode = self.episode_plan.next()
         if self.episode is None:
-            self.get_logger().info(f"run complete: {self.plan.train_steps} training steps")
+            self.get_logger().info(f"run complete: {self.episode_plan.train_steps} training steps")
             self.awaiting = None
             return
         env = self.envs[self.episode.eval]
@@ -283,7 +283,7 @@ class SimNode(Node):
         and start the next episode from it: at first contact with a learner that has already
         trained on this source (this sim was restarted, and has not stepped yet), or when the
         learner itself restarted."""
-        self.plan.resume(prog["train_episodes"], prog["train_steps"], bool(prog["eval_due"]))
+        self.episode_plan.resume(prog["train_episodes"], prog["train_steps"], bool(prog["eval_due"]))
         self.sent_train = prog["ingested"]      # back-pressure baseline: the learner's count
         self.resumed = (prog["train_episodes"], prog["train_steps"])
         self.get_logger().info(
@@ -360,7 +360,7 @@ class SimNode(Node):
         self.ep_return += float(reward)
         if not ep.eval:
             self.sent_train += 1
-            if self.plan.train_steps + self.step_in_ep >= self.cfg.trainer.total_steps:
+            if self.episode_plan.train_steps + self.step_in_ep >= self.cfg.trainer.total_steps:
                 trunc = True            # the run's budget ends this episode
         stamp = self.publish_clock()
         self.pub["transition"].publish(self.schemas["transition"].encode(
@@ -382,7 +382,7 @@ class SimNode(Node):
         self.pub["episode"].publish(self.schemas["episode"].encode(
             {"episode": ep.index, "return": self.ep_return, "length": self.step_in_ep,
              "eval": int(ep.eval), "terminated": int(terminated), "truncated": int(truncated)}))
-        self.plan.done(ep, self.step_in_ep)
+        self.episode_plan.done(ep, self.step_in_ep)
         self.start_episode()
 
     def publish_status(self) -> None:

@@ -100,7 +100,7 @@ class Segment:
                                 and all(float(v).is_integer() for v in self.one_of))
 
 
-class _Plan:
+class _Layout:
     """Everything encode/decode need for one dims assignment, precomputed."""
 
     __slots__ = ("sizes", "starts", "total", "expected_dims", "finite_mask",
@@ -178,7 +178,7 @@ class TopicSchema:
             ))
         self.segments: tuple[Segment, ...] = tuple(segs)
         self.labels = tuple(s.label for s in segs)
-        self._plans: dict = {}
+        self._layouts: dict = {}
         self._qos = None
         self._cls = None
 
@@ -203,23 +203,23 @@ class TopicSchema:
                 self._qos = self.qos_spec.to_rclpy()
         return self._qos
 
-    # -- plans -----------------------------------------------------------------
-    def _plan(self, dims) -> _Plan:
+    # -- layouts -----------------------------------------------------------------
+    def _layout(self, dims) -> _Layout:
         key = tuple(sorted(dims.items())) if dims else ()
-        p = self._plans.get(key)
+        p = self._layouts.get(key)
         if p is None:
-            p = self._plans[key] = _Plan(self.segments, dims)
+            p = self._layouts[key] = _Layout(self.segments, dims)
         return p
 
     def sizes(self, dims: Mapping[str, int] | None = None) -> dict[str, int]:
-        p = self._plan(dims)
+        p = self._layout(dims)
         return dict(zip(self.labels, p.sizes))
 
     def total_size(self, dims: Mapping[str, int] | None = None) -> int:
-        return self._plan(dims).total
+        return self._layout(dims).total
 
     def offsets(self, dims: Mapping[str, int] | None = None) -> dict[str, slice]:
-        p = self._plan(dims)
+        p = self._layout(dims)
         return {lab: slice(st, st + n) for lab, st, n in zip(self.labels, p.starts, p.sizes)}
 
     # -- codec -----------------------------------------------------------------
@@ -246,7 +246,7 @@ class TopicSchema:
             raise WireError("type", f"{self.name}: no codec for {self.type}")
         from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-        p = self._plan(dims)
+        p = self._layout(dims)
         buf = np.empty(p.total, _F64)
         for (label, st, en, _), n in zip(p.out, p.sizes):
             try:
@@ -294,7 +294,7 @@ class TopicSchema:
             return {"data": x}
         if type(msg).__name__ != "Float64MultiArray" or not hasattr(msg, "layout"):
             raise WireError("type", f"{self.name}: expected Float64MultiArray, got {type(msg).__name__}")
-        p = self._plan(dims)
+        p = self._layout(dims)
         layout = msg.layout
         data = msg.data
         if not isinstance(data, array.array) or data.typecode != "d":
@@ -335,7 +335,7 @@ class TopicSchema:
         return out
 
     # -- checks ----------------------------------------------------------------
-    def _explain_layout(self, got, p: _Plan, n_data: int):
+    def _explain_layout(self, got, p: _Layout, n_data: int):
         if len(got) != len(p.expected_dims):
             raise WireError("layout", f"{self.name}: {len(got)} dims, expected "
                                       f"{len(p.expected_dims)} ({', '.join(self.labels)})")
@@ -351,7 +351,7 @@ class TopicSchema:
                 raise WireError("layout", f"{self.name}.{el}: stride {gst}, expected {est}")
         raise WireError("layout", self.name)  # pragma: no cover
 
-    def _validate(self, x: np.ndarray, p: _Plan):
+    def _validate(self, x: np.ndarray, p: _Layout):
         if p.finite_mask is not None:
             bad = ~np.isfinite(x) & p.finite_mask
             if bad.any():
@@ -382,7 +382,7 @@ class TopicSchema:
         if (s.min is not None and x < s.min) or (s.max is not None and x > s.max):
             raise WireError("range", f"{self.name}.{s.label} = {x!r}")
 
-    def _label_at(self, p: _Plan, i: int) -> str:
+    def _label_at(self, p: _Layout, i: int) -> str:
         for label, st, en, _ in p.out:
             if st <= i < en:
                 return label if en - st == 1 else f"{label}[{i - st}]"
