@@ -147,11 +147,16 @@ def test_node_defaults_are_declared_once():
     """Node modules take their node-only specs from core.node_params; no second copy in
     the launcher, the launch file or the doc generator."""
     from gtmbmf_ros import launch
-    from gtmbmf_ros.core import node_params
+    from gtmbmf_ros.core import config, node_params
 
     assert launch.POLICY_SEED_DEFAULT == node_params.node_param("policy", "policy_seed").default
+    from gtmbmf_ros.nodes import params as ros_params
+
+    # one way to declare: the specs, through declare()/declare_config()/declare_node_params()
+    assert not hasattr(ros_params, "NodeParam") and not hasattr(config, "FieldSpec")
     for rel in ("gtmbmf_ros/nodes/sim.py", "gtmbmf_ros/nodes/policy.py",
                 "gtmbmf_ros/nodes/recorder.py", "gtmbmf_ros/nodes/learner.py",
+                "gtmbmf_ros/nodes/evaluator.py",
                 "gtmbmf_ros/launch.py", "launch/train.launch.py", "gtmbmf_ros/core/docgen.py"):
         src = (ROOT / rel).read_text()
         assert "NodeParam(" not in src, rel

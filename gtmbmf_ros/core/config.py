@@ -19,8 +19,6 @@ from typing import Any, Callable, Iterator
 from .node_params import node_only_owners
 from .spec import ConfigError, ParamSpec
 
-FieldSpec = ParamSpec   # the older name of the same record
-
 
 def knob(default: Any, doc: str, lo: float | None = None, hi: float | None = None,
          choices: tuple | None = None, read_only: bool = False, step: float | None = None,

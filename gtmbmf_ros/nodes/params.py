@@ -4,7 +4,7 @@ A node declares the config fields it reads and its node-only parameters, both de
 as ``ParamSpec``s (``core.config`` knobs, ``core.node_params`` for node-only ones)::
 
     declare_config(self, self.cfg, NODES["sim"].config)
-    self.p = declare_node_params(self, SIM_PARAMS)
+    self.params = declare_node_params(self, SIM_PARAMS)
 
 Every parameter gets a value (``ros2 param dump`` fetches them all in one request, and rclpy
 answers nothing at all if one has none), and a params-file or ``-p`` value that does not fit
@@ -32,14 +32,6 @@ _PTYPE = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEG
           tuple: ParameterType.PARAMETER_STRING_ARRAY}
 _ARRAY = {list: Parameter.Type.INTEGER_ARRAY, tuple: Parameter.Type.STRING_ARRAY}
 INT64_MAX = 2**63 - 1
-
-
-def NodeParam(name: str, type: type, default: Any, doc: str, lo: float | None = None,
-              hi: float | None = None, read_only: bool = False,
-              choices: tuple | None = None) -> ParamSpec:
-    """A node-only parameter spec (``type`` tuple: a list of strings). The shipped nodes'
-    specs live in ``core.node_params``, where the launcher and the docs read them."""
-    return ParamSpec("node", name, type, default, doc, lo, hi, choices, read_only)
 
 
 def descriptor(spec: ParamSpec, read_only: bool | None = None) -> ParameterDescriptor:
@@ -157,7 +149,3 @@ class ParamGate:
             finally:
                 self._local.mirroring = False
 
-
-def config_checks(names: Iterable[str]) -> dict[str, Callable[[Any], str | None]]:
-    specs = spec_by_name()
-    return {n: specs[n].check for n in names}

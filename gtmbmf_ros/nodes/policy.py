@@ -18,24 +18,22 @@ class PolicyNode(Node):
         super().__init__("policy")
         self.cfg = Config()
         declare_config(self, self.cfg, POLICY_CONFIG)
-        self.p = declare_node_params(self, POLICY_PARAMS)
+        self.params = declare_node_params(self, POLICY_PARAMS)
         env = make_env(self.cfg.trainer.env_id)   # only for the spaces
         self.dims = {"obs_dim": env.observation_space.shape[0],
                      "act_dim": env.action_space.shape[0]}
         self.policy = RemotePolicy(env.action_space.low, env.action_space.high,
-                                   self.p["policy_seed"])
+                                   self.params["policy_seed"])
         env.close()
         self.drops = DropCounter(lambda m: self.get_logger().warning(m))
-        self.s_obs, self.s_cmd, self.s_w = (load_schema(n) for n in
-                                            ("observation", "command", "actor_weights"))
-        self.pub = self.create_publisher(self.s_cmd.msg_type(), self.s_cmd.topic,
-                                         self.s_cmd.qos_profile())
-        self.create_subscription(self.s_obs.msg_type(), self.s_obs.topic, self.on_obs,
-                                 self.s_obs.qos_profile())
-        self.create_subscription(self.s_w.msg_type(), self.s_w.topic, self.on_weights,
-                                 self.s_w.qos_profile())
+        self.schemas = {n: load_schema(n) for n in ("observation", "command", "actor_weights")}
+        s = self.schemas["command"]
+        self.pub = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
+        for name, cb in (("observation", self.on_obs), ("actor_weights", self.on_weights)):
+            s = self.schemas[name]
+            self.create_subscription(s.msg_type(), s.topic, cb, s.qos_profile())
         self.gate = ParamGate(self, {p.name: p.check for p in POLICY_PARAMS},
-                              lambda changes: None, self.p.update)
+                              lambda changes: None, self.params.update)
         s = load_schema("policy_status")
         self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
         # a heartbeat on steady time: it goes on while sim time stands still
@@ -57,26 +55,27 @@ class PolicyNode(Node):
 
     def on_obs(self, msg) -> None:
         try:
-            o = self.s_obs.decode(msg, self.dims)
+            o = self.schemas["observation"].decode(msg, self.dims)
         except WireError as exc:
             self.drops.drop("observation", exc)
             return
         if self.policy.actor is None:
-            if self.p["wait_for_weights"]:
+            if self.params["wait_for_weights"]:
                 self.held += 1
                 return
             self.unweighted += 1
-        action = self.policy.act(o["obs"], explore=self.p["explore"] and not o["eval"])
+        action = self.policy.act(o["obs"], explore=self.params["explore"] and not o["eval"])
         if not np.isfinite(action).all():   # an absurd (finite) observation overflowed
             self.drops.drop("observation", "nonfinite_action", "the actor's output is not "
                             "finite for this observation")
             return
-        self.pub.publish(self.s_cmd.encode({"seq": o["seq"], "action": action}, self.dims))
+        self.pub.publish(self.schemas["command"].encode({"seq": o["seq"], "action": action},
+                                                        self.dims))
         self.actions += 1
 
     def on_weights(self, msg) -> None:
         try:
-            w = self.s_w.decode(msg)
+            w = self.schemas["actor_weights"].decode(msg)
             self.policy.load(w["version"], w["meta"], w["state"])
         except (WireError, ValueError, RuntimeError, KeyError) as exc:
             self.drops.drop("actor_weights", exc if isinstance(exc, WireError)

@@ -34,7 +34,7 @@ class SimNode(Node):
         super().__init__("sim")
         self.cfg = cfg or Config()
         declare_config(self, self.cfg, SIM_CONFIG)
-        self.p = declare_node_params(self, SIM_PARAMS)
+        self.params = declare_node_params(self, SIM_PARAMS)
         tc = self.cfg.trainer
         self.envs = {False: make_env(tc.env_id, seed=tc.seed),
                      True: make_env(tc.env_id, seed=tc.seed + EVAL_SEED_OFFSET)}
@@ -54,7 +54,7 @@ class SimNode(Node):
         self.pub = pub
         self.clock_pub = (self.create_publisher(self.schemas["clock"].msg_type(), "/clock",
                                                 self.schemas["clock"].qos_profile())
-                          if self.p["publish_clock"] else None)
+                          if self.params["publish_clock"] else None)
         s = self.schemas["command"]
         self.create_subscription(s.msg_type(), s.topic, self.on_command, s.qos_profile())
         s = self.schemas["learner_progress"]
@@ -96,11 +96,11 @@ class SimNode(Node):
         self.episode: Episode | None = None
         self.awaiting: int | None = None
         self.start_episode()
-        if self.p["lockstep"]:
-            self.create_timer(self.p["resend_after"] / 2, self.resend, clock=steady)
+        if self.params["lockstep"]:
+            self.create_timer(self.params["resend_after"] / 2, self.resend, clock=steady)
         else:
-            self.create_timer(1.0 / self.p["control_rate"], self.realtime_tick, clock=steady)
-        self.get_logger().info(f"sim ready: {tc.env_id}, lockstep={self.p['lockstep']}, "
+            self.create_timer(1.0 / self.params["control_rate"], self.realtime_tick, clock=steady)
+        self.get_logger().info(f"sim ready: {tc.env_id}, lockstep={self.params['lockstep']}, "
                                f"{tc.total_steps} training steps")
 
     # -- episodes ------------------------------------------------------------------------
@@ -120,12 +120,12 @@ class SimNode(Node):
         lockstep also while the learner is more than max_lag behind."""
         if not self.recorder_ready():
             return True
-        if not self.p["wait_for_learner"]:
+        if not self.params["wait_for_learner"]:
             return False
-        if not self.p["lockstep"]:
+        if not self.params["lockstep"]:
             return not self.learner_ok
         return not self.learner_seen or (not self.episode.eval and
-                                         self.sent_train - self.ingested > self.p["max_lag"])
+                                         self.sent_train - self.ingested > self.params["max_lag"])
 
     def offer(self) -> None:
         """Publish the current observation unless the learner is too far behind."""
@@ -142,7 +142,7 @@ class SimNode(Node):
              "obs": self.obs, "eval": int(self.episode.eval)}, self.dims))
 
     def recorder_ready(self) -> bool:
-        if not self.p["wait_for_recorder"] or self._recorder_seen:
+        if not self.params["wait_for_recorder"] or self._recorder_seen:
             return True
         self._recorder_seen = all(
             any(i.node_name == "recorder" for i in self.get_subscriptions_info_by_topic(
@@ -225,15 +225,15 @@ class SimNode(Node):
         not gone: a gone one is followed when it comes back), follow it and run the missing
         steps."""
         now = time.monotonic()
-        if not (self.p["wait_for_learner"] and self.last_prog is not None) or \
+        if not (self.params["wait_for_learner"] and self.last_prog is not None) or \
                 self.ingested >= self.sent_train or \
-                now - self.last_progress <= self.p["resync_after"] or \
-                now - self.progress_at > self.p["resync_after"]:
+                now - self.last_progress <= self.params["resync_after"] or \
+                now - self.progress_at > self.params["resync_after"]:
             return
         self.resyncs += 1
         self.get_logger().warning(
             f"run complete here, but the learner has {self.ingested} of {self.sent_train} "
-            f"training transitions and has not moved for {self.p['resync_after']} s: "
+            f"training transitions and has not moved for {self.params['resync_after']} s: "
             "following its count")
         self.adopt(self.last_prog, "transitions lost")
 
@@ -245,16 +245,16 @@ class SimNode(Node):
             self.offer()
             return
         if self.pending and self.learner_seen and \
-                now - self.last_progress > self.p["resync_after"]:
+                now - self.last_progress > self.params["resync_after"]:
             self.resyncs += 1
             self.get_logger().warning(
                 f"learner stuck at {self.ingested} of {self.sent_train} transitions for "
-                f"{self.p['resync_after']} s (restarted?): resynchronising")
+                f"{self.params['resync_after']} s (restarted?): resynchronising")
             self.sent_train = self.ingested
             self.last_progress = now
             self.offer()
         elif not self.pending and self.awaiting is not None and \
-                now - self.last_offer > self.p["resend_after"]:
+                now - self.last_offer > self.params["resend_after"]:
             self.resends += 1
             self.offer()
 
@@ -283,7 +283,8 @@ class SimNode(Node):
         and start the next episode from it: at first contact with a learner that has already
         trained on this source (this sim was restarted, and has not stepped yet), or when the
         learner itself restarted."""
-        self.episode_plan.resume(prog["train_episodes"], prog["train_steps"], bool(prog["eval_due"]))
+        self.episode_plan.resume(prog["train_episodes"], prog["train_steps"],
+                                 bool(prog["eval_due"]))
         self.sent_train = prog["ingested"]      # back-pressure baseline: the learner's count
         self.resumed = (prog["train_episodes"], prog["train_steps"])
         self.get_logger().info(
@@ -299,7 +300,7 @@ class SimNode(Node):
         still ends on its budget, and start the episode in progress again (the learner has
         not seen its beginning)."""
         self.learner_restarts += 1
-        if not self.p["lockstep"]:
+        if not self.params["lockstep"]:
             self.learner_ok = False   # its transition reader may not be matched yet
         self.get_logger().warning(
             f"learner went back from {self.ingested} to {prog['ingested']} training "
@@ -314,11 +315,11 @@ class SimNode(Node):
     def on_command(self, msg) -> None:
         try:
             cmd = self.schemas["command"].decode(msg, self.dims,
-                                                 allow_plain=not self.p["lockstep"])
+                                                 allow_plain=not self.params["lockstep"])
         except WireError as exc:
             self.drops.drop("command", exc)
             return
-        if not self.p["lockstep"]:
+        if not self.params["lockstep"]:
             self.latest_action = cmd["action"]
             return
         if self.episode is None or cmd.get("seq") != self.awaiting:
@@ -331,7 +332,7 @@ class SimNode(Node):
         if self.episode is None:
             self.watch_end()
             return
-        if self.p["wait_for_learner"]:
+        if self.params["wait_for_learner"]:
             self.watch_learner()
         if self.pending:      # held back: the robot starts once recorder and learner listen
             self.offer()
