@@ -12,10 +12,11 @@ import pytest
 from gtmbmf_ros.core.agent import Agent
 from gtmbmf_ros.core.config import load_config
 from gtmbmf_ros.core.episodes import EVAL_SEED_OFFSET
-from gtmbmf_ros.core.evaluator import (CSV_NAME, EvaluationRun, OfflineEvaluator, Snapshot,
-                                       SnapshotTrigger)
+from gtmbmf_ros.core.evaluator import (CSV_NAME, FIELDS, EvaluationRun, OfflineEvaluator,
+                                       Snapshot, SnapshotTrigger)
 from gtmbmf_ros.core.policy import actor_meta
 from gtmbmf_ros.core.results import read_csv
+from gtmbmf_ros.core.run_dir import SessionError
 from gtmbmf_ros.core.trainer import env_spaces, evaluate
 from gtmbmf_ros.envs import make_env
 
@@ -157,14 +158,43 @@ def test_stamps_period_poll_and_csv(tmp_path):
     st = run.status()
     assert (st["evaluations"], st["evaluated_version"], st["robot_steps"], st["pending"]) == \
         (3, 4, 80, 0)
-    # resume keeps the rows and continues the index; a new run starts the file again
+    # resume keeps the rows and continues the index; overwrite starts the file again
     again = EvaluationRun(OfflineEvaluator(ENV, 5, 2), SnapshotTrigger(every_versions=1),
                           tmp_path, resume=True)
     assert again.weights(9, meta, state) and again.evaluate_next().index == 3
     assert [r["weights_version"] for r in read_csv(tmp_path / CSV_NAME)] == \
         ["1", "2", "4", "9"]
-    EvaluationRun(OfflineEvaluator(ENV, 5, 2), SnapshotTrigger(every_versions=1), tmp_path)
+    EvaluationRun(OfflineEvaluator(ENV, 5, 2), SnapshotTrigger(every_versions=1), tmp_path,
+                  overwrite=True)
     assert read_csv(tmp_path / CSV_NAME) == []
+
+
+def test_earlier_evaluations_are_never_emptied_silently(tmp_path):
+    """evals_offline.csv follows the run-directory rule: a start without resume/overwrite
+    on earlier rows, or a resume of a file with other columns, is refused with one line
+    naming the file, and the file is left as it was."""
+    ev = OfflineEvaluator(ENV, 5, 1)
+    trig = SnapshotTrigger(every_versions=1)
+    path = tmp_path / CSV_NAME
+    EvaluationRun(ev, trig, tmp_path)                      # a fresh directory: fine
+    row = {k: 1 for k in FIELDS}
+    with path.open("a") as f:
+        f.write(",".join(str(row[k]) for k in FIELDS) + "\n")
+    before = path.read_text()
+    cases = [({}, "holds 1 evaluations of a previous run"),
+             ({"resume": True, "overwrite": True}, "both set")]
+    for kw, why in cases:
+        with pytest.raises(SessionError) as e:
+            EvaluationRun(ev, trig, tmp_path, **kw)
+        assert why in str(e.value) and str(tmp_path) in str(e.value), str(e.value)
+        assert "\n" not in str(e.value) and path.read_text() == before
+    assert EvaluationRun(ev, trig, tmp_path, resume=True).evaluations == 1
+    path.write_text("episode,env_steps,return\n0,200,-1.0\n")          # episodes.csv-like
+    foreign = path.read_text()
+    with pytest.raises(SessionError, match=r"evals_offline.csv: written with the columns"):
+        EvaluationRun(ev, trig, tmp_path, resume=True)
+    assert path.read_text() == foreign
+    ev.close()
 
 
 # ----------------------------------------------------------------------------- the node
@@ -239,6 +269,21 @@ def test_node_refuses_a_config_that_never_evaluates(ros_env, tmp_path):
     assert node.wait(60) != 0
     out = ros_env.output(node)
     assert "nothing would ever be evaluated" in out and "Traceback" not in out, out
+
+
+@pytest.mark.ros
+def test_node_refuses_to_empty_earlier_evaluations(ros_env, tmp_path):
+    """The launcher starts the evaluator first: on a directory of an earlier run without
+    resume/overwrite it must refuse (as the learner does) before touching the file."""
+    path = tmp_path / CSV_NAME
+    path.write_text(",".join(FIELDS) + "\n" + ",".join("1" for _ in FIELDS) + "\n")
+    before = path.read_text()
+    node = ros_env.spawn_node("gtmbmf_ros.nodes.evaluator", evaluator_args(tmp_path))
+    assert node.wait(60) != 0
+    out = ros_env.output(node)
+    lines = [ln for ln in out.splitlines() if ln.startswith("evaluator: refusing to start")]
+    assert len(lines) == 1 and str(path) in lines[0] and "Traceback" not in out, out
+    assert path.read_text() == before
 
 
 def test_launcher_starts_the_evaluator_before_the_sims():

@@ -18,6 +18,7 @@ existed). When the FIFO is full the oldest waiting snapshot is dropped and count
 """
 from __future__ import annotations
 
+import csv
 import math
 import threading
 import time
@@ -30,7 +31,8 @@ import numpy as np
 
 from .episodes import EVAL_SEED_OFFSET
 from .policy import RemotePolicy
-from .results import CsvLog, read_csv
+from .results import CsvLog, data_rows
+from .run_dir import SessionError
 from .trainer import episode_returns
 
 CSV_NAME = "evals_offline.csv"
@@ -142,6 +144,33 @@ class OfflineEvaluator:
         self.env.close()
 
 
+def open_offline_log(out: Path, resume: bool, overwrite: bool) -> CsvLog:
+    """``out/evals_offline.csv`` under the run-directory rule (``core/run_dir.py``): earlier
+    evaluations are continued (``resume``: every complete row kept) or replaced
+    (``overwrite``), never emptied silently; a file of other columns is not continued.
+    Raises SessionError, one line naming the file."""
+    path = out / CSV_NAME
+    if out.exists() and not out.is_dir():
+        raise SessionError(f"out_dir {out} is a file, not a directory")
+    if resume and overwrite:
+        raise SessionError(f"resume and overwrite are both set: resume continues the "
+                           f"evaluations in {path}, overwrite replaces them; set one")
+    if resume and path.is_file():
+        with path.open() as f:
+            header = next(csv.reader(f), [])
+        if header and header != FIELDS:
+            raise SessionError(f"{path}: written with the columns {header}, this evaluator "
+                               f"writes {FIELDS}; not continued (move it away or set "
+                               "overwrite: true)")
+        return CsvLog(path, FIELDS, 2**62)       # a torn last line is dropped
+    found = data_rows(path)
+    if found and not (resume or overwrite):
+        raise SessionError(f"{path} holds {found} evaluations of a previous run; set resume: "
+                           "true to continue them or overwrite: true to replace them, or "
+                           "choose another out_dir")
+    return CsvLog(path, FIELDS)
+
+
 class EvaluationRun:
     """Snapshots in, evaluations out, ``evals_offline.csv`` written: the whole evaluator node
     without ROS. Thread-safe: the node's callbacks stamp and offer weights while its worker
@@ -149,7 +178,7 @@ class EvaluationRun:
 
     def __init__(self, evaluator: OfflineEvaluator, trigger: SnapshotTrigger,
                  out_dir: str | Path | None, queue_size: int = 1, resume: bool = False,
-                 clock=time.monotonic) -> None:
+                 clock=time.monotonic, overwrite: bool = False) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size must be >= 1, got {queue_size}")
         self.evaluator, self.trigger, self.clock = evaluator, trigger, clock
@@ -167,10 +196,8 @@ class EvaluationRun:
         self.last: EvalResult | None = None
         self.log = None
         if out_dir is not None:
-            path = Path(out_dir) / CSV_NAME
-            # resume: keep every row already written (a torn last line is dropped)
-            self.log = CsvLog(path, FIELDS, 2**62 if resume and path.exists() else None)
-            self.evaluations = len(read_csv(path))
+            self.log = open_offline_log(Path(out_dir), resume, overwrite)
+            self.evaluations = self.log.rows
 
     # -- stamps --------------------------------------------------------------------------
     def robot_step(self, n: int = 1) -> None:

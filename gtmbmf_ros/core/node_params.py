@@ -8,7 +8,7 @@ generator writes the README tables from them. Plain Python (never imports rclpy)
 A node declares its parameters with::
 
     declare_config(self, self.cfg, NODES["sim"].config)     # the shared config fields
-    self.p = declare_node_params(self, SIM_PARAMS)           # its node-only ones
+    self.params = declare_node_params(self, SIM_PARAMS)      # its node-only ones
 
 and a new node-only parameter is one line in the node's tuple below.
 """
@@ -130,7 +130,8 @@ RECORDER_PARAMS = (
 
 
 _evaluator = partial(_spec, "evaluator")
-EVALUATOR_CONFIG = ("env_id", "seed", "eval_episodes", "out_dir", "resume", "threads")
+EVALUATOR_CONFIG = ("env_id", "seed", "eval_episodes", "out_dir", "resume", "overwrite",
+                    "threads")
 EVALUATOR_PARAMS = (
     _evaluator("eval_period_s", float, 10.0, "Evaluate the newest weights once this many "
                "seconds (wall clock) passed since the last snapshot (0: off).", 0.0, 86400.0,

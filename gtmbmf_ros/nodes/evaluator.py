@@ -17,6 +17,7 @@ from rclpy.node import Node
 
 from ..core.config import Config
 from ..core.evaluator import EvaluationRun, OfflineEvaluator, SnapshotTrigger
+from ..core.run_dir import SessionError
 from ..wire import DropCounter, WireError, load_schema, node_status
 from ..core.node_params import EVALUATOR_CONFIG, EVALUATOR_PARAMS
 from .params import declare_config, declare_node_params
@@ -27,13 +28,13 @@ class EvaluatorNode(Node):
         super().__init__("evaluator")
         self.cfg = Config()
         declare_config(self, self.cfg, EVALUATOR_CONFIG)
-        self.p = declare_node_params(self, EVALUATOR_PARAMS)
+        self.params = p = declare_node_params(self, EVALUATOR_PARAMS)
         tc = self.cfg.trainer
         import torch
         torch.set_num_threads(tc.threads)
         try:
-            trigger = SnapshotTrigger(self.p["eval_period_s"], self.p["eval_every_versions"],
-                                      self.p["eval_every_steps"])
+            trigger = SnapshotTrigger(p["eval_period_s"], p["eval_every_versions"],
+                                      p["eval_every_steps"])
         except ValueError as exc:
             self.get_logger().fatal(f"refusing to start: {exc}")
             raise SystemExit(f"evaluator: refusing to start: {exc}") from None
@@ -41,21 +42,26 @@ class EvaluatorNode(Node):
         env = self.evaluator.env
         self.dims = {"obs_dim": env.observation_space.shape[0],
                      "act_dim": env.action_space.shape[0]}
-        self.run = EvaluationRun(self.evaluator, trigger, tc.out_dir, self.p["queue_size"],
-                                 resume=tc.resume)
+        try:
+            self.run = EvaluationRun(self.evaluator, trigger, tc.out_dir, p["queue_size"],
+                                     resume=tc.resume, overwrite=tc.overwrite)
+        except SessionError as exc:
+            self.evaluator.close()
+            self.get_logger().fatal(f"refusing to start: {exc}")
+            raise SystemExit(f"evaluator: refusing to start: {exc}") from None
         self.drops = DropCounter(lambda m: self.get_logger().warning(m))
-        self.s_w, self.s_tr, self.s_prog, self.s_eval = (
-            load_schema(n) for n in ("actor_weights", "transition", "learner_progress",
-                                     "evaluation"))
-        for s, cb in ((self.s_w, self.on_weights), (self.s_tr, self.on_transition),
-                      (self.s_prog, self.on_progress)):
+        self.schemas = {n: load_schema(n) for n in (
+            "actor_weights", "transition", "learner_progress", "learner_status", "evaluation",
+            "evaluator_status")}
+        for name, cb in (("actor_weights", self.on_weights),
+                         ("transition", self.on_transition),
+                         ("learner_progress", self.on_progress),
+                         ("learner_status", self.on_learner_status)):
+            s = self.schemas[name]
             self.create_subscription(s.msg_type(), s.topic, cb, s.qos_profile())
-        s = load_schema("learner_status")
-        self.create_subscription(s.msg_type(), s.topic, self.on_learner_status,
-                                 s.qos_profile())
-        self.pub_eval = self.create_publisher(self.s_eval.msg_type(), self.s_eval.topic,
-                                              self.s_eval.qos_profile())
-        s = load_schema("evaluator_status")
+        s = self.schemas["evaluation"]
+        self.pub_eval = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
+        s = self.schemas["evaluator_status"]
         self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
         self.create_timer(1.0, self.publish_status)
         self.exit_code = None
@@ -65,14 +71,14 @@ class EvaluatorNode(Node):
         self.worker.start()
         self.get_logger().info(
             f"evaluator ready: {tc.env_id}, {tc.eval_episodes} episodes per evaluation, "
-            f"every {self.p['eval_period_s']:g} s / {self.p['eval_every_versions']} versions"
-            f" / {self.p['eval_every_steps']} robot steps (0: off), queue "
-            f"{self.p['queue_size']}, writing {self.run.log.path if self.run.log else '-'}")
+            f"every {p['eval_period_s']:g} s / {p['eval_every_versions']} versions"
+            f" / {p['eval_every_steps']} robot steps (0: off), queue "
+            f"{p['queue_size']}, writing {self.run.log.path if self.run.log else '-'}")
 
     # -- inputs (executor thread: decode, stamp, hand over) -------------------------------
     def on_weights(self, msg) -> None:
         try:
-            w = self.s_w.decode(msg)
+            w = self.schemas["actor_weights"].decode(msg)
             for key in ("obs_dim", "act_dim", "hidden", "act_low", "act_high"):
                 if key not in w["meta"]:
                     raise WireError("layout", f"missing meta {key!r}")
@@ -84,7 +90,7 @@ class EvaluatorNode(Node):
 
     def on_transition(self, msg) -> None:
         try:
-            t = self.s_tr.decode(msg, self.dims)
+            t = self.schemas["transition"].decode(msg, self.dims)
         except WireError as exc:
             self.drops.drop("transition", exc)
             return
@@ -93,7 +99,7 @@ class EvaluatorNode(Node):
 
     def on_progress(self, msg) -> None:
         try:
-            p = self.s_prog.decode(msg)
+            p = self.schemas["learner_progress"].decode(msg)
         except WireError as exc:
             self.drops.drop("learner_progress", exc)
             return
@@ -129,7 +135,7 @@ class EvaluatorNode(Node):
 
     def publish_result(self, r) -> None:
         s = r.snapshot
-        self.pub_eval.publish(self.s_eval.encode(
+        self.pub_eval.publish(self.schemas["evaluation"].encode(
             {"eval": r.index, "weights_version": s.version, "robot_steps": s.robot_steps,
              "env_steps": s.env_steps, "episode": s.episode, "eval_return": r.mean,
              "eval_std": r.std, "episodes": len(r.returns)}))
