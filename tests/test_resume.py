@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -28,9 +29,17 @@ TINY = {"actor_hidden": [32, 32], "critic_hidden": [32, 32], "model_hidden": [32
         "seed": 4}
 
 
-def train(out: Path, stop=None, **over):
+def train(out: Path, stop=None, quiet=True, **over):
     cfg = load_config(ROOT / "config/pendulum.yaml", {**TINY, **over})
-    return Trainer(cfg, out, quiet=True).train(stop)
+    return Trainer(cfg, out, quiet=quiet).train(stop)
+
+
+def logged_episodes(text: str) -> list[tuple[int, int]]:
+    """(episode, env steps) of the session's "episode N return ... steps S" log lines
+    (the progress bar redraws with carriage returns between them)."""
+    lines = (re.fullmatch(r"episode (\d+) return .* steps (\d+)", x.strip())
+             for x in re.split(r"[\r\n]", text))
+    return [(int(m[1]), int(m[2])) for m in lines if m]
 
 
 def table(path: Path, drop=("wall_s",)) -> list[dict]:
@@ -63,7 +72,7 @@ def test_stopped_between_episodes_and_resumed_is_the_uninterrupted_run(tmp_path)
         {"1", "2", "3"}
 
 
-def test_stopped_mid_episode_resumes_that_episode_once(tmp_path):
+def test_stopped_mid_episode_resumes_that_episode_once(tmp_path, capsys):
     out = tmp_path / "run"
     agent = {}
 
@@ -71,7 +80,7 @@ def test_stopped_mid_episode_resumes_that_episode_once(tmp_path):
         return agent["t"].agent.env_steps >= 290
 
     cfg = load_config(ROOT / "config/pendulum.yaml", {**TINY, "total_steps": 600})
-    t = agent["t"] = Trainer(cfg, out, quiet=True)
+    t = agent["t"] = Trainer(cfg, out, quiet=False)
     p = t.train(stop)
     assert p.stopped and p.env_steps == 290
     ck = load_checkpoint(out / "checkpoint.pt")
@@ -79,10 +88,33 @@ def test_stopped_mid_episode_resumes_that_episode_once(tmp_path):
     assert ck["agent"]["counters"]["env_steps"] == 200
     assert ck["session"]["left_out"] == {".": 90}
     wall = ck["session"]["wall_s"]
-    p = train(out, total_steps=600, resume=True)
+    p = train(out, total_steps=600, resume=True, quiet=False)
     assert not p.stopped and p.env_steps == 600
     rows = books(out, 600)
     assert len(rows) == 3 and float(rows[1]["wall_s"]) >= wall
+    # the log names the episodes as episodes.csv does, across the stop (each once)
+    assert logged_episodes(capsys.readouterr().out) == \
+        [(int(r["episode"]), int(r["env_steps"])) for r in rows]
+
+
+def test_a_mismatched_checkpoint_is_refused_by_the_trainer_cli_with_one_line(tmp_path):
+    out = tmp_path / "run"
+    train(out, total_steps=200)
+    ck = out / "checkpoint.pt"
+    blob = ck.read_bytes()
+    for sets, why in [(["algo=ddpg"], "written for algo 'gtmbmf', this run has 'ddpg'"),
+                      (["critic_hidden=[16]"], "written for critic_hidden [32, 32]")]:
+        sets = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")] + \
+            [a for x in sets for a in ("--set", x)]
+        r = subprocess.run([sys.executable, "-m", "gtmbmf_ros.core.trainer", "--quiet",
+                            "--out", str(out), "--config", str(ROOT / "config/pendulum.yaml"),
+                            *sets, "--resume"], cwd=ROOT, capture_output=True, text=True,
+                           timeout=300)
+        text = r.stdout + r.stderr
+        assert r.returncode == 2 and "Traceback" not in text, text
+        assert len(text.strip().splitlines()) == 1, text
+        assert str(ck) in text and why in text, text
+        assert ck.read_bytes() == blob
 
 
 def _start(out: Path, *extra: str) -> subprocess.Popen:
