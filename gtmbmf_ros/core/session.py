@@ -301,7 +301,8 @@ class Session:
                              f"({len(st.eval_returns)} episodes): {why}")
         st.eval_returns = []
         if src.episode_plan.eval_due:        # the whole block is run again
-            src.episode_plan.resume(src.episode_plan.train_episodes, src.episode_plan.train_steps, True)
+            order = src.episode_plan
+            order.resume(order.train_episodes, order.train_steps, True)
 
     def _end_train_episode(self, src: Source, due: Due) -> None:
         st, a, sch = src.state, self.agent, self.agent.schedule
