@@ -10,6 +10,7 @@ episode once in episodes.csv, wall_s going on across the stop.
 from __future__ import annotations
 
 import os
+import re
 import signal
 
 import numpy as np
@@ -87,6 +88,7 @@ def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env,
     assert ck["session"]["sources"]["."]["train_episodes"] == 2
     wall = ck["session"]["wall_s"]
     n_before = len(probe.messages("transition"))
+    first = procs["learner"]
     procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
         {**graph.FAST, **args, "out_dir": str(tmp_path)}))
     again = probe.wait_for(lambda: next((t for t in probe.messages("transition")[n_before:]
@@ -98,6 +100,11 @@ def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env,
     assert len(rows) == 4 and all(int(r["length"]) == 200 for r in rows)
     assert float(rows[2]["wall_s"]) >= wall
     assert [int(r["episode"]) for r in read_csv(tmp_path / "evals.csv")] == [0, 2, 4]
+    # the learners' logs name the graph's episodes as episodes.csv does (the trainer ran 0, 1)
+    logged = [(int(m[1]), int(m[2])) for p in (first, procs["learner"])
+              for m in re.finditer(r"\]: episode (\d+) return .* steps (\d+)",
+                                   ros_env.output(p))]
+    assert logged == [(int(r["episode"]), int(r["env_steps"])) for r in rows[2:]], logged
 
 
 def test_learner_run_directory_rule(ros_env, tmp_path):
