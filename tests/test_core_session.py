@@ -157,6 +157,28 @@ def test_a_horizon_change_is_checked_once(tmp_path, monkeypatch):
     assert s.live() == {"stage": 2, "horizon": 1}
 
 
+def test_a_live_horizon_is_what_the_planner_runs_at(tmp_path, monkeypatch):
+    """The end of the horizon path: after set_params, the next imitation update calls the
+    planner with that H (read from the schedule, the one place that holds it)."""
+    from gtmbmf_ros.core import agent as agent_mod
+
+    s = make(tmp_path, horizon=3, learning_starts=8)
+    feed(s, "", Stream().rows(25))                          # E_p = 1: imitation at H 3
+    seen = []
+    real = agent_mod.plan
+    monkeypatch.setattr(agent_mod, "plan", lambda states, settings, *a, **k:
+                        seen.append(settings.horizon) or real(states, settings, *a, **k))
+    stream = Stream(1)
+    stream.episode = 1
+    rows = stream.rows(25)
+    feed(s, "", rows[:2])
+    assert seen and set(seen) == {3}
+    assert s.set_params({"horizon": 2}) is None
+    seen.clear()
+    feed(s, "", rows[2:4])
+    assert seen and set(seen) == {2}, seen
+
+
 # -- bookkeeping and whole-episode checkpoints -----------------------------------------------
 def test_two_sources_interleaved_checkpoint_holds_whole_episodes_only(tmp_path):
     s = make(tmp_path, sources=("/a", "/b"), checkpoint_every=1)
