@@ -68,8 +68,11 @@ def test_graph_checkpoint_resumes_in_the_trainer(ros_env, tmp_path):
     assert [int(r["episode"]) for r in read_csv(tmp_path / "evals.csv")] == [0, 2, 4]
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=lambda s: s.name)
 def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env, probe,
-                                                                       tmp_path):
+                                                                       tmp_path, sig):
+    """SIGINT: the learner's final checkpoint; SIGKILL: the last periodic one (here the
+    trainer's). Either way the interrupted episode runs again once and the run ends exactly."""
     trainer(tmp_path, total_steps=400).train()
     probe.listen("transition", DIMS)
     args = {"total_steps": 800, "resume": True, "resync_after": RECOVER_S}
@@ -79,10 +82,14 @@ def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env,
                                        if not t["eval"] and t["step"] >= 60), None), 120,
                          "training on the graph")
     assert cut["episode"] == 2, cut
-    os.killpg(procs["learner"].pid, signal.SIGINT)
-    assert procs["learner"].wait(60) == 0, ros_env.output(procs["learner"])
+    os.killpg(procs["learner"].pid, sig)
+    code = procs["learner"].wait(60)
     out = ros_env.output(procs["learner"])
-    assert "final checkpoint written" in out and "left out and runs again" in out, out
+    if sig == signal.SIGINT:
+        assert code == 0, out
+        assert "final checkpoint written" in out and "left out and runs again" in out, out
+    else:
+        assert code == -signal.SIGKILL, out
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert buffer_matrix(ck).shape[0] == 400 == ck["agent"]["counters"]["env_steps"]
     assert ck["session"]["sources"]["."]["train_episodes"] == 2
