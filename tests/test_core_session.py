@@ -140,6 +140,45 @@ def test_set_params_validates_the_batch_once_and_applies_it(tmp_path):
         s.agent.set_param("horizon", 2)           # not a config field to set behind its back
 
 
+def test_a_horizon_change_is_checked_once(tmp_path, monkeypatch):
+    """The stage/H combination (and the 0..50 range) is judged once per batch, by
+    Schedule.check, whether the batch is accepted or refused."""
+    s = make(tmp_path, horizon=3)
+    feed(s, "", Stream().rows(25))
+    calls = []
+    real = type(s.agent.schedule).check
+    monkeypatch.setattr(type(s.agent.schedule), "check",
+                        lambda self, *a, **k: calls.append((a, k)) or real(self, *a, **k))
+    for changes, ok in [({"horizon": 2}, True), ({"horizon": 51}, False),
+                        ({"stage": 2, "horizon": 1, "tau": 0.02}, True), ({"tau": 0.03}, True)]:
+        calls.clear()
+        assert (s.set_params(changes) is None) is ok, changes
+        assert len(calls) == (1 if "horizon" in changes else 0), (changes, calls)
+    assert s.live() == {"stage": 2, "horizon": 1}
+
+
+def test_a_live_horizon_is_what_the_planner_runs_at(tmp_path, monkeypatch):
+    """The end of the horizon path: after set_params, the next imitation update calls the
+    planner with that H (read from the schedule, the one place that holds it)."""
+    from gtmbmf_ros.core import agent as agent_mod
+
+    s = make(tmp_path, horizon=3, learning_starts=8)
+    feed(s, "", Stream().rows(25))                          # E_p = 1: imitation at H 3
+    seen = []
+    real = agent_mod.plan
+    monkeypatch.setattr(agent_mod, "plan", lambda states, settings, *a, **k:
+                        seen.append(settings.horizon) or real(states, settings, *a, **k))
+    stream = Stream(1)
+    stream.episode = 1
+    rows = stream.rows(25)
+    feed(s, "", rows[:2])
+    assert seen and set(seen) == {3}
+    assert s.set_params({"horizon": 2}) is None
+    seen.clear()
+    feed(s, "", rows[2:4])
+    assert seen and set(seen) == {2}, seen
+
+
 # -- bookkeeping and whole-episode checkpoints -----------------------------------------------
 def test_two_sources_interleaved_checkpoint_holds_whole_episodes_only(tmp_path):
     s = make(tmp_path, sources=("/a", "/b"), checkpoint_every=1)
@@ -197,11 +236,11 @@ def test_restarted_and_lossy_streams(tmp_path):
 def test_evaluation_blocks_and_finish(tmp_path):
     s = make(tmp_path, eval_every=1, eval_episodes=2, total_steps=50)
     st = Stream()
-    assert s.plan().next().eval                          # an evaluation block first
+    assert s.episode_plan().next().eval                          # an evaluation block first
     feed(s, "", st.rows(10, eval=True) + st.rows(10, eval=True))
-    assert len(read_csv(tmp_path / "evals.csv")) == 1 and not s.plan().next().eval
+    assert len(read_csv(tmp_path / "evals.csv")) == 1 and not s.episode_plan().next().eval
     dues = feed(s, "", st.rows(25))
-    assert s.plan().eval_due and not dues[-1].checkpoint  # the checkpoint waits for the eval
+    assert s.episode_plan().eval_due and not dues[-1].checkpoint  # the checkpoint waits for the eval
     dues = feed(s, "", st.rows(10, eval=True) + st.rows(10, eval=True))
     assert dues[-1].checkpoint is not None and dues[-1].evaluation["eval_return"] < 0
     dues = feed(s, "", st.rows(25) + st.rows(10, eval=True) + st.rows(10, eval=True))
@@ -253,7 +292,7 @@ def test_resume_continues_counts_logs_and_wall_time(tmp_path):
     t[0] = 5.0                                             # another process, another clock
     r = make(tmp_path, clock=lambda: t[0], resume=True)
     assert len(r.agent.buffer) == 50 and r.agent.env_steps == 50
-    assert r.plan().train_episodes == 2 and r.progress("").ingested == 50
+    assert r.episode_plan().train_episodes == 2 and r.progress("").ingested == 50
     assert [int(x["episode"]) for x in read_csv(tmp_path / "episodes.csv")] == [0, 1]
     t[0] += 2.0
     assert r.wall_s() == pytest.approx(42.0)               # continues, does not restart
@@ -278,7 +317,7 @@ def test_v1_checkpoints_resume(tmp_path):
                                                                     "best_eval": -1.0}})
     _as_v1(tmp_path / "a" / "checkpoint.pt")
     r = make(tmp_path / "a", resume=True)
-    assert (r.plan().train_episodes, r.plan().train_steps, len(r.agent.buffer)) == (2, 50, 50)
+    assert (r.episode_plan().train_episodes, r.episode_plan().train_steps, len(r.agent.buffer)) == (2, 50, 50)
     # the learner's v1 payload, saved in the middle of an episode (its close() did that)
     feed(s, "", st.rows(25, last=False)[:7])
     full = s.agent.state_dict()

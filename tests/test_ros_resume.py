@@ -10,6 +10,7 @@ episode once in episodes.csv, wall_s going on across the stop.
 from __future__ import annotations
 
 import os
+import re
 import signal
 
 import numpy as np
@@ -67,8 +68,11 @@ def test_graph_checkpoint_resumes_in_the_trainer(ros_env, tmp_path):
     assert [int(r["episode"]) for r in read_csv(tmp_path / "evals.csv")] == [0, 2, 4]
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=lambda s: s.name)
 def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env, probe,
-                                                                       tmp_path):
+                                                                       tmp_path, sig):
+    """SIGINT: the learner's final checkpoint; SIGKILL: the last periodic one (here the
+    trainer's). Either way the interrupted episode runs again once and the run ends exactly."""
     trainer(tmp_path, total_steps=400).train()
     probe.listen("transition", DIMS)
     args = {"total_steps": 800, "resume": True, "resync_after": RECOVER_S}
@@ -78,15 +82,20 @@ def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env,
                                        if not t["eval"] and t["step"] >= 60), None), 120,
                          "training on the graph")
     assert cut["episode"] == 2, cut
-    os.killpg(procs["learner"].pid, signal.SIGINT)
-    assert procs["learner"].wait(60) == 0, ros_env.output(procs["learner"])
+    os.killpg(procs["learner"].pid, sig)
+    code = procs["learner"].wait(60)
     out = ros_env.output(procs["learner"])
-    assert "final checkpoint written" in out and "left out and runs again" in out, out
+    if sig == signal.SIGINT:
+        assert code == 0, out
+        assert "final checkpoint written" in out and "left out and runs again" in out, out
+    else:
+        assert code == -signal.SIGKILL, out
     ck = load_checkpoint(tmp_path / "checkpoint.pt")
     assert buffer_matrix(ck).shape[0] == 400 == ck["agent"]["counters"]["env_steps"]
     assert ck["session"]["sources"]["."]["train_episodes"] == 2
     wall = ck["session"]["wall_s"]
     n_before = len(probe.messages("transition"))
+    first = procs["learner"]
     procs["learner"] = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
         {**graph.FAST, **args, "out_dir": str(tmp_path)}))
     again = probe.wait_for(lambda: next((t for t in probe.messages("transition")[n_before:]
@@ -98,6 +107,11 @@ def test_trainer_checkpoint_resumes_on_the_graph_and_sigint_mid_episode(ros_env,
     assert len(rows) == 4 and all(int(r["length"]) == 200 for r in rows)
     assert float(rows[2]["wall_s"]) >= wall
     assert [int(r["episode"]) for r in read_csv(tmp_path / "evals.csv")] == [0, 2, 4]
+    # the learners' logs name the graph's episodes as episodes.csv does (the trainer ran 0, 1)
+    logged = [(int(m[1]), int(m[2])) for p in (first, procs["learner"])
+              for m in re.finditer(r"\]: episode (\d+) return .* steps (\d+)",
+                                   ros_env.output(p))]
+    assert logged == [(int(r["episode"]), int(r["env_steps"])) for r in rows[2:]], logged
 
 
 def test_learner_run_directory_rule(ros_env, tmp_path):
