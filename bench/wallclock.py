@@ -88,7 +88,7 @@ def run_ours(method: str, seed: int, budget: int, episodes: int, out: Path,
     if method == "ddpg":
         over["algo"] = "ddpg"
     tr = Trainer(load_config(config, over), out, quiet=True)
-    agent, plan = tr.agent, tr.session.plan()
+    agent, plan = tr.agent, tr.session.episode_plan()
     train, ev = Clock(), Clock()
     rows = []
     while (ep := plan.next()) is not None:
