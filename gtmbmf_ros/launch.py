@@ -56,6 +56,7 @@ from .core.config import ROS_SHARED, spec_by_name
 from .core.node_params import NODES, node_only_owners, node_param
 from .core.params_file import (BUILTIN, block_node, check_setting, check_start,
                                 read_params_file)
+from .core.run_dir import SessionError, check_run_dir
 from .core.spec import ConfigError
 
 NODE_NAMES = ("learner", "policy", "sim")
@@ -287,13 +288,11 @@ def prepare(args: argparse.Namespace) -> Run:
     params = read_params_file(params_file)
     overrides = parse_sets(args.set)
     check_routes(overrides, args.record)
-    cfg = params.config
+    cfg = params.learner_config()      # what the learner will run with
     for name, value in overrides.items():
         if name in spec_by_name():
             cfg.set_flat(name, value)
-    stage = overrides.get("stage", {**params.shared, **params.block_for("learner")}
-                          .get("stage"))
-    reason = check_start(cfg, stage)
+    reason = check_start(cfg, overrides.get("stage", params.learner_stage()))
     if reason:
         raise LaunchError(reason)
     out = Path(args.out or cfg.trainer.out_dir)
@@ -301,6 +300,10 @@ def prepare(args: argparse.Namespace) -> Run:
     record_dir = Path(args.record_dir) if args.record_dir else out / "bags"
     if not args.dry_run:        # the commands may be meant for other hosts
         check_out(out)
+        try:    # the learner would refuse it, after sim and policy had started
+            check_run_dir(out, cfg.trainer.resume, cfg.trainer.overwrite)
+        except SessionError as exc:
+            raise LaunchError(str(exc)) from None
         if args.record:
             check_out(record_dir, "--record-dir")
     elif out.exists() and not out.is_dir():

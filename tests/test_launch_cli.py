@@ -44,6 +44,11 @@ REFUSED = [
     ("--set no =", lambda t: ["--set", "horizon"], "--set horizon: expected NAME=VALUE"),
     ("stage 3 with H 10", lambda t: ["--params-file", _params(t, {"stage": 3})],
      "stage: 3 with horizon 10: stage 3 (fine-tuning) runs at horizon 0"),
+    ("stage 3 with the learner's own H 10", lambda t: ["--params-file", _params(
+        t, {"horizon": 0}, learner={"stage": 3, "horizon": 10})], "stage: 3 with horizon 10"),
+    ("--set stage 3 with the learner's own H 10", lambda t: [
+        "--params-file", _params(t, learner={"horizon": 10}), "--set", "stage=3"],
+     "stage: 3 with horizon 10"),
     ("--set stage 3", lambda t: ["--set", "stage=3"], "stage: 3 with horizon 10"),
     ("node setting, wrong node block", lambda t: ["--params-file",
                                                   _params(t, policy={"lockstep": False})],
@@ -196,3 +201,61 @@ def test_a_realtime_sim_implies_a_decoupled_learner(tmp_path, argv, decoupled, l
     else:
         assert len(err) == 1 and line in err[0] and err[0].startswith("gtmbmf_ros.launch: "), \
             err
+
+
+def test_the_learners_own_block_counts_for_stage_and_horizon(tmp_path):
+    """rcl gives the learner its /learner block over /**: H 0 there makes stage 3 fit."""
+    r = _launch("--dry-run", "--out", tmp_path / "run", "--params-file",
+                _params(tmp_path, learner={"stage": 3, "horizon": 0}))
+    assert r.returncode == 0, r.stderr
+    r = _launch("--dry-run", "--out", tmp_path / "run", "--params-file",
+                _params(tmp_path, learner={"horizon": 0}), "--set", "stage=3")
+    assert r.returncode == 0, r.stderr
+
+
+class _Started(Exception):
+    pass
+
+
+def _main_until_a_node_starts(monkeypatch, capsys, *argv) -> tuple[int | None, str]:
+    """launch.main up to the point where it would start the graph: (exit status, stderr)
+    if it refused, (None, stderr) if it got as far as starting a node."""
+    def start(self, plan, env):
+        raise _Started
+    monkeypatch.setattr(launch.Graph, "start", start)
+    try:
+        code = launch.main([str(a) for a in argv])
+    except _Started:
+        code = None
+    return code, capsys.readouterr().err
+
+
+def test_a_previous_run_is_refused_before_any_node_starts(tmp_path, monkeypatch, capsys):
+    """The run-directory rule (README "Run directories") is the launcher's first word, not
+    the learner's after sim and policy have started."""
+    old, fresh = tmp_path / "old", tmp_path / "fresh"
+    old.mkdir()
+    (old / "checkpoint.pt").write_bytes(b"x")
+    (old / "episodes.csv").write_text("episode,env_steps\n0,200\n")
+    learner_resume = _params(tmp_path, learner={"resume": True})
+    cases = [
+        (["--out", old], f"{old} holds a previous run (checkpoint.pt, episodes.csv); set "
+         "resume: true to continue it or overwrite: true"),
+        (["--out", fresh, "--set", "resume=true"],
+         f"resume: true but there is no {fresh}/checkpoint.pt to continue"),
+        (["--out", fresh, "--params-file", learner_resume],       # the learner's own block
+         f"resume: true but there is no {fresh}/checkpoint.pt to continue"),
+        (["--out", old, "--set", "resume=true", "--set", "overwrite=true"],
+         "resume and overwrite are both set"),
+    ]
+    for argv, reason in cases:
+        code, err = _main_until_a_node_starts(monkeypatch, capsys, *argv)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and reason in lines[0], (argv, code, err)
+    assert sorted(p.name for p in old.iterdir()) == ["checkpoint.pt", "episodes.csv"]
+    for argv in (["--out", old, "--set", "resume=true"], ["--out", old, "--set",
+                                                          "overwrite=true"],
+                 ["--out", fresh]):
+        code, err = _main_until_a_node_starts(monkeypatch, capsys, *argv)
+        assert code is None, (argv, err)
+    assert (old / "checkpoint.pt").read_bytes() == b"x"     # the learner replaces it, later

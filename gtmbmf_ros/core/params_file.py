@@ -49,6 +49,19 @@ class RosParams:
     shared: dict[str, Any] = field(default_factory=dict)   # the /** block
     blocks: dict[str, dict[str, Any]] = field(default_factory=dict)   # '/sim', '/env0/sim'...
 
+    def learner_config(self) -> Config:
+        """The config the learner node runs with: defaults, the /** block, then the
+        learner's own block (rcl applies a node's block over the wildcard's)."""
+        cfg = Config()
+        for name, value in {**self.shared, **self.block_for("learner")}.items():
+            if name in spec_by_name():
+                cfg.set_flat(name, value)
+        return cfg
+
+    def learner_stage(self) -> int | None:
+        """The start ``stage`` the file gives the learner, or None."""
+        return {**self.shared, **self.block_for("learner")}.get("stage")
+
     def block_for(self, node: str) -> dict[str, Any]:
         """The values of the blocks addressed to the node ``node`` by name, in file order
         (``/sim`` and ``sim``; namespaced ``/env0/sim`` blocks excluded)."""
@@ -192,7 +205,7 @@ def parse_params(data: Any) -> RosParams:
                     cfg.set_flat(name, value)
         else:
             out.blocks[where] = values
-    reason = check_start(cfg, {**out.shared, **out.block_for("learner")}.get("stage"))
+    reason = check_start(out.learner_config(), out.learner_stage())
     if reason:
         raise ConfigError(reason)
     return out

@@ -23,12 +23,9 @@ def previous_run(out: Path) -> list[str]:
     return found + [n for n in ("episodes.csv", "evals.csv") if data_rows(out / n)]
 
 
-def open_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
-    """Apply the run-directory rule; returns the checkpoint to resume from, or None.
-
-    A directory holding a previous run is only entered to continue it (``resume``) or to
-    replace it (``overwrite``); ``resume`` needs a checkpoint. Raises :class:`SessionError`.
-    """
+def check_run_dir(out: Path, resume: bool, overwrite: bool) -> None:
+    """Raise :class:`SessionError` if the run-directory rule refuses a start into ``out``;
+    changes nothing (the launcher asks before it starts a node)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SessionError(f"out_dir {out} is a file, not a directory")
@@ -40,13 +37,25 @@ def open_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
         if not ckpt.exists():
             raise SessionError(f"resume: true but there is no {ckpt} to continue; set "
                                "resume: false to start a new run")
-        return ckpt
+        return
     found = previous_run(out) if out.exists() else []
     if found and not overwrite:
         raise SessionError(f"{out} holds a previous run ({', '.join(found)}); set resume: true "
                            "to continue it or overwrite: true to replace it, or choose another "
                            "out_dir")
-    if found:
+
+
+def open_run_dir(out: Path, resume: bool, overwrite: bool) -> Path | None:
+    """Apply the run-directory rule; returns the checkpoint to resume from, or None.
+
+    A directory holding a previous run is only entered to continue it (``resume``) or to
+    replace it (``overwrite``); ``resume`` needs a checkpoint. Raises :class:`SessionError`.
+    """
+    out = Path(out)
+    check_run_dir(out, resume, overwrite)
+    if resume:
+        return out / CHECKPOINT
+    if out.exists() and previous_run(out):
         for name in (CHECKPOINT, "curve.png"):
             (out / name).unlink(missing_ok=True)
     return None
