@@ -321,6 +321,35 @@ def test_full_disk_keeps_the_previous_checkpoint(tmp_path, monkeypatch):
     assert e.value.errno == errno.ENOSPC
 
 
+def test_a_disk_that_fills_mid_write_keeps_the_previous_checkpoint(tmp_path, monkeypatch):
+    """What a real full disk does (seen on a 1.8 MB tmpfs): the write that reaches the end
+    takes what fits and returns a short count, only the next one fails with ENOSPC. torch
+    ignores the short count and used to end in 'enforce fail ... unexpected pos' plus a
+    second traceback; it must be the same one line as any full disk."""
+    import io
+
+    s = make(tmp_path)
+    feed(s, "", Stream().rows(25))
+    ck = tmp_path / "checkpoint.pt"
+    good = ck.read_bytes()
+    room = [len(good) // 2]             # the device fills halfway through the next write
+
+    class Filling(io.FileIO):
+        def write(self, data):
+            if room[0] <= 0:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            n = min(len(memoryview(data).cast("B")), room[0])
+            room[0] -= n
+            return super().write(memoryview(data).cast("B")[:n])
+    real = os.fdopen
+    monkeypatch.setattr(ckmod.os, "fdopen", lambda fd, mode="r", buffering=-1, **k:
+                        Filling(fd, "wb") if mode == "wb" else real(fd, mode, buffering, **k))
+    assert s.save(s.snapshot()) is False
+    assert s.log.text("error") == f"no space left writing {ck}; previous checkpoint kept"
+    assert ck.read_bytes() == good and not list(tmp_path.glob(".checkpoint.pt.*.tmp"))
+    assert room[0] == 0                 # it did fill up mid-write
+
+
 def test_progress_line_every_ten_seconds(tmp_path):
     t = [0.0]
     s = make(tmp_path, clock=lambda: t[0], eval_every=1, total_steps=1000)

@@ -34,14 +34,23 @@ class CheckpointWriteError(OSError):
 
 
 class _Writer:
-    """Hands torch.save an unbuffered Python file object: torch then raises the OSError of a
-    failed write (a full disk) instead of its own 'unexpected pos' enforce message."""
+    """Hands torch.save an unbuffered Python file object that writes all it is given or
+    raises: torch's zip writer ignores a short count, and a disk that fills mid-record first
+    takes part of a write (a short count) and refuses only the next one, which used to end
+    in torch's 'unexpected pos' enforce error instead of the OSError."""
 
     def __init__(self, f) -> None:
         self.f = f
 
     def write(self, data) -> int:
-        return self.f.write(data)
+        view = memoryview(data).cast("B")
+        done = 0
+        while done < len(view):
+            n = self.f.write(view[done:])
+            if not n:       # None (would block) or 0: nothing more goes in
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            done += n
+        return done
 
     def flush(self) -> None:
         self.f.flush()
@@ -60,8 +69,11 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
             torch.save({"format": FORMAT, **payload}, _Writer(f))
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except OSError as exc:
+    except (OSError, RuntimeError) as err:
         Path(tmp).unlink(missing_ok=True)
+        exc = _os_error(err)    # torch may wrap the OSError in its own RuntimeError
+        if exc is None:
+            raise
         kept = "previous checkpoint kept" if path.exists() else "no previous checkpoint"
         if exc.errno in NO_SPACE:
             raise CheckpointWriteError(exc.errno, f"no space left writing {path}; {kept}") \
@@ -76,6 +88,17 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
         os.fsync(dir_fd)
     finally:
         os.close(dir_fd)
+
+
+def _os_error(exc: BaseException | None) -> OSError | None:
+    """The OSError behind ``exc`` (itself, or along its cause/context chain), or None."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, OSError):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 def stale_temps(path: str | Path) -> list[Path]:
