@@ -153,9 +153,11 @@ def test_param_dump_then_reload_on_every_node(ros_env, tmp_path, nodes):
     ros_env.spawn_node("gtmbmf_ros.nodes.recorder",
                        ["--ros-args", "-p", f"record_dir:={tmp_path / 'bags'}",
                         "-r", "__ns:=/elsewhere"])
+    ros_env.spawn_node("gtmbmf_ros.nodes.evaluator", graph.ros_args(
+        {"out_dir": str(tmp_path / "evaluator")}))
     probe = Probe(ros_env.domain_id)
     try:
-        for node in ("/learner", "/policy", "/sim", "/elsewhere/recorder"):
+        for node in ("/learner", "/policy", "/sim", "/elsewhere/recorder", "/evaluator"):
             names, values, described, Parameter, PT, SetParameters = \
                 wait_until(lambda: _try(_param_client_calls, probe, node), 120,
                            msg=lambda: ros_env.all_output())
@@ -185,26 +187,39 @@ def _try(fn, *args):
 def test_status_is_stamped_and_named_by_the_node(ros_env, tmp_path):
     probe = Probe(ros_env.domain_id)
     try:
-        probe.listen("sim_status")
-        probe.listen("policy_status")
+        for key in ("sim_status", "policy_status", "learner_status", "evaluator_status"):
+            probe.listen(key)
         args = graph.ros_args({"out_dir": str(tmp_path)})
         ros_env.spawn_node("gtmbmf_ros.nodes.sim",
                            [*args, "-p", "use_sim_time:=true", "-p", "wait_for_learner:=false"])
         ros_env.spawn_node("gtmbmf_ros.nodes.policy", [*args, "-p", "wait_for_weights:=false"])
+        # the learner follows the sim's clock; the evaluator keeps wall time
+        ros_env.spawn_node("gtmbmf_ros.nodes.learner", [
+            *graph.ros_args({**graph.FAST, "out_dir": str(tmp_path / "learner")}),
+            "-p", "use_sim_time:=true", "-r", "transition:=/nowhere"])
+        ros_env.spawn_node("gtmbmf_ros.nodes.evaluator", graph.ros_args(
+            {"out_dir": str(tmp_path / "evaluator")}))
 
-        def stamped(key):
+        def stamped(key, enough=lambda m: True):
             msgs = [m for m in probe.messages(key) if m.header.stamp.sec or
                     m.header.stamp.nanosec]
-            return msgs[-1] if msgs and _value(msgs[-1], "sim_steps", "actions") > 20 else None
-        sim = wait_until(lambda: stamped("sim_status"), 90, msg=ros_env.all_output)
-        pol = wait_until(lambda: stamped("policy_status"), 90, msg=ros_env.all_output)
+            return msgs[-1] if msgs and enough(msgs[-1]) else None
+        sim = wait_until(lambda: stamped("sim_status", lambda m: _value(m, "sim_steps") > 20),
+                         90, msg=ros_env.all_output)
+        pol = wait_until(lambda: stamped("policy_status", lambda m: _value(m, "actions") > 20),
+                         90, msg=ros_env.all_output)
+        lrn = wait_until(lambda: stamped("learner_status"), 120, msg=ros_env.all_output)
+        evl = wait_until(lambda: stamped("evaluator_status"), 120, msg=ros_env.all_output)
     finally:
         probe.close()
-    assert sim.status[0].name == "/sim" and pol.status[0].name == "/policy"
-    sim_t = sim.header.stamp.sec + sim.header.stamp.nanosec * 1e-9
-    assert 0 < sim_t < 3600                              # sim time (use_sim_time), not wall
-    pol_t = pol.header.stamp.sec + pol.header.stamp.nanosec * 1e-9
-    assert abs(pol_t - time.time()) < 120                # wall time without use_sim_time
+    names = [m.status[0].name for m in (sim, pol, lrn, evl)]
+    assert names == ["/sim", "/policy", "/learner", "/evaluator"], names
+    for msg, clock in ((sim, "sim"), (pol, "wall"), (lrn, "sim"), (evl, "wall")):
+        t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if clock == "sim":
+            assert 0 < t < 3600, (msg.status[0].name, t)        # sim time (use_sim_time)
+        else:
+            assert abs(t - time.time()) < 120, (msg.status[0].name, t)     # wall time
 
 
 def _value(msg, *keys) -> int:
@@ -241,6 +256,56 @@ def test_node_config_error_is_one_line(ros_env, tmp_path, args, reason):
     ours = [line for line in text.splitlines() if line.startswith("sim: refusing to start:")]
     assert len(ours) == 1 and reason in ours[0], text
     assert "Traceback" not in text and len(text.strip().splitlines()) <= 2, text
+
+
+EXECUTABLES = ("sim", "policy", "learner", "recorder", "evaluator")
+
+
+@pytest.mark.parametrize("node", EXECUTABLES)
+def test_node_help_and_stray_arguments(ros_env, tmp_path, node):
+    """`ros2 run gtmbmf_ros learner --help` prints the usage and the node's parameters
+    (it used to start training); an argument outside --ros-args (`learner --params-file f`,
+    which rclpy ignores) is refused with one line instead of running on the defaults."""
+    from gtmbmf_ros.core.node_params import NODES
+
+    proc = ros_env.spawn_node(f"gtmbmf_ros.nodes.{node}", ["--help"])
+    assert proc.wait(60) == 0, ros_env.output(proc)
+    text = ros_env.output(proc)
+    assert text.startswith(f"usage: ros2 run gtmbmf_ros {node} [--ros-args"), text
+    for spec in NODES[node].params:
+        assert f"\n  {spec.name} = " in text, (spec.name, text)
+    out = tmp_path / "out"
+    where = "record_dir" if node == "recorder" else "out_dir"
+    proc = ros_env.spawn_node(f"gtmbmf_ros.nodes.{node}", [
+        "--params-file", str(graph.PARAMS), "--ros-args", "-p", f"{where}:={out}"])
+    assert proc.wait(60) == 2, ros_env.output(proc)
+    lines = ros_env.output(proc).strip().splitlines()
+    assert lines == [f"{node}: refusing to start: unexpected argument '--params-file' (ROS "
+                     "arguments go after --ros-args, e.g. --ros-args --params-file FILE -p "
+                     "NAME:=VALUE; --help lists the parameters)"], lines
+    assert not out.exists()
+
+
+def test_a_start_stage_moves_the_learners_schedule(ros_env, tmp_path):
+    """`stage: 2` in the params file (or -p) is where the learner starts, not a value the
+    schedule overwrites with 1; one it cannot start at is refused with one line."""
+    fresh = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
+        {**graph.FAST, "out_dir": str(tmp_path / "s2"), "stage": 2, "horizon": 3}))
+    ros_env.wait_output(fresh, "learner ready", 120)
+    assert "stage 2, H 3" in ros_env.output(fresh), ros_env.output(fresh)
+    probe = Probe(ros_env.domain_id)
+    try:
+        got = wait_until(lambda: _try(probe.get_params, "/learner", ["stage", "horizon"]),
+                         60, msg=ros_env.all_output)
+    finally:
+        probe.close()
+    assert got == {"stage": 2, "horizon": 3}, got
+    bad = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
+        {**graph.FAST, "out_dir": str(tmp_path / "s3"), "stage": 3, "horizon": 3}))
+    assert bad.wait(120) == 2, ros_env.output(bad)
+    lines = ros_env.output(bad).strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(
+        "learner: refusing to start: stage: 3 with horizon 3"), lines
 
 
 def test_shipped_params_files_and_their_dumps_load_in_ros(ros_env, tmp_path):

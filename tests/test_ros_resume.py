@@ -111,10 +111,11 @@ def test_learner_run_directory_rule(ros_env, tmp_path):
     procs = {name: ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
         {**graph.FAST, **over, "out_dir": str(tmp_path / name)})) for name, over in cases.items()}
     for name in ("empty", "old"):
-        assert procs[name].wait(120) == 1, ros_env.output(procs[name])
+        assert procs[name].wait(120) == 2, ros_env.output(procs[name])
         text = ros_env.output(procs[name])
-        lines = [ln for ln in text.splitlines() if ln.startswith("learner: refusing to start")]
-        assert len(lines) == 1 and "Traceback" not in text, text
+        lines = [ln for ln in text.splitlines() if "refusing to start" in ln]
+        assert len(lines) == 1 and lines[0].startswith("learner: refusing to start: "), text
+        assert "Traceback" not in text, text
         assert str(tmp_path / name) in lines[0], lines
     assert "no " in ros_env.output(procs["empty"]) and "to continue" in \
         ros_env.output(procs["empty"])

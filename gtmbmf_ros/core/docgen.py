@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +123,47 @@ def dump(params_file: str | Path) -> str:
         for s in node.params:     # live state (the learner's stage) is not a start setting
             mark = "  # (set by the file)" if s.name in own else ""
             lines += [_comment(s), f"    {s.name}: {_value(own.get(s.name, s.default))}{mark}"]
+    return "\n".join(lines) + "\n"
+
+
+NODE_ROLES = {
+    "sim": "a gymnasium/MuJoCo environment on the ROS graph",
+    "policy": "acts on observations with the latest actor weights",
+    "learner": "trains GT-Mb-Mf from the transitions of one or more sims",
+    "recorder": "records a run's topics as MCAP bags, one per episode",
+    "evaluator": "scores actor_weights snapshots on its own simulated copy",
+}
+
+
+def node_usage(node: str) -> str:
+    """``<node> --help``: how to start the node and the parameters it declares."""
+    spec = NODES[node]
+    fields = [s.name for s in field_specs() if spec.reads(s.name)]
+    lines = [f"usage: ros2 run gtmbmf_ros {node} [--ros-args --params-file FILE "
+             "-p NAME:=VALUE ...]",
+             f"       python -m gtmbmf_ros.nodes.{node} [--ros-args ...]", "",
+             textwrap.fill(f"The {node} node: {NODE_ROLES.get(node, node)}. Its settings are "
+                           "ROS parameters, after --ros-args (a params file such as "
+                           "config/pendulum.yaml: its /** block and its /"
+                           f"{node} block); `ros2 param describe /{node} NAME` gives each "
+                           "one's meaning.", 88), ""]
+    own = spec.params + spec.state
+    if own:
+        lines.append(f"{node} parameters (default, range):")
+        for s in own:
+            rng = _range(s, "..")
+            lines.append(f"  {s.name} = {_value(s.default)}{f'  [{rng}]' if rng else ''}"
+                         f"{'  (read-only)' if s.read_only else ''}")
+    if fields:
+        lines += ["", f"config fields it declares ({len(fields)}; README \"Parameters\", "
+                  "python -m gtmbmf_ros.core.docgen --table):"]
+        row = " "
+        for name in fields:
+            if len(row) + len(name) + 1 > 88:
+                lines.append(row.rstrip(","))
+                row = " "
+            row += f" {name},"
+        lines.append(row.rstrip(","))
     return "\n".join(lines) + "\n"
 
 

@@ -103,7 +103,8 @@ LEARNER_PARAMS = (
 # by the learner itself rather than with LEARNER_PARAMS.
 LEARNER_STAGE = _learner("stage", int, 1, "Current GT-Mb-Mf stage: 1 pre-training, "
                          "2 imitation, 3 fine-tuning. Set it (with horizon) to move the "
-                         "schedule.", 1, 3)
+                         "schedule; given at start (params file, -p), 2 or 3 is where the "
+                         "learner starts (1 leaves a resumed run at its checkpoint's).", 1, 3)
 
 _rec = partial(_spec, "recorder", read_only=True)
 RECORDER_PARAMS = (

@@ -19,6 +19,7 @@ from ..core.config import Config
 from ..core.evaluator import EvaluationRun, OfflineEvaluator, SnapshotTrigger
 from ..wire import DropCounter, WireError, load_schema, node_status
 from ..core.node_params import EVALUATOR_CONFIG, EVALUATOR_PARAMS
+from ..core.spec import ConfigError
 from .params import declare_config, declare_node_params
 from .runtime import run_node
 
@@ -35,8 +36,7 @@ class EvaluatorNode(Node):
             trigger = SnapshotTrigger(self.p["eval_period_s"], self.p["eval_every_versions"],
                                       self.p["eval_every_steps"])
         except ValueError as exc:
-            self.get_logger().fatal(f"refusing to start: {exc}")
-            raise SystemExit(f"evaluator: refusing to start: {exc}") from None
+            raise ConfigError(str(exc)) from None   # one line, exit 2 (run_node)
         self.evaluator = OfflineEvaluator(tc.env_id, tc.seed, tc.eval_episodes)
         env = self.evaluator.env
         self.dims = {"obs_dim": env.observation_space.shape[0],
@@ -150,7 +150,7 @@ class EvaluatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(EvaluatorNode, args)
+    return run_node(EvaluatorNode, args, name="evaluator")
 
 
 if __name__ == "__main__":

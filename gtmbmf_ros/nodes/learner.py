@@ -25,7 +25,9 @@ from rclpy.node import Node
 
 from ..core.config import Config, field_specs
 from ..core.node_params import LEARNER_PARAMS, LEARNER_STAGE
+from ..core.params_file import check_start
 from ..core.seeding import seed_everything
+from ..core.spec import ConfigError
 from ..core.session import Due, Session, SessionError, Transition, env_spaces, source_key
 from ..envs import make_env
 from ..wire import DropCounter, WireError, load_schema, node_status
@@ -64,14 +66,24 @@ class LearnerNode(Node):
         self.dims = {"obs_dim": spaces.obs_dim, "act_dim": spaces.act_dim}
         log = self.get_logger()
         p = self.params
+        # a start stage (params file, -p) other than the default moves the schedule there;
+        # the default leaves it where the run starts (a resumed run: its checkpoint's)
+        start_stage = self.get_parameter(LEARNER_STAGE.name).value
+        moves = start_stage != LEARNER_STAGE.default
+        reason = check_start(self.cfg, start_stage) if moves else None
+        if reason:
+            raise ConfigError(reason)
         try:
             self.session = Session(
                 self.cfg, spaces, list(p["sources"]), lockstep=not p["decoupled"],
                 prefill=p["prefill_bags"], log=log, weights_every=p["weights_every"],
                 weights_period_s=p["weights_period_s"] if p["decoupled"] else None)
         except (SessionError, ValueError) as exc:   # ValueError: e.g. device cuda, no CUDA
-            log.fatal(f"refusing to start: {exc}")
-            raise SystemExit(f"learner: refusing to start: {exc}") from None
+            raise ConfigError(str(exc)) from None   # one line, exit 2 (run_node)
+        if moves and start_stage != self.session.live()["stage"]:
+            reason = self.session.set_params({LEARNER_STAGE.name: start_stage})
+            if reason:
+                raise ConfigError(f"stage: {start_stage}: {reason}")
         self.lock = FairRLock()     # executor callbacks are never starved by training
         self.exit_code, self.finished = None, False     # exit_code ends run_node's spin
         self.drops = DropCounter(lambda m: log.warning(m))
@@ -264,7 +276,7 @@ class LearnerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(LearnerNode, args)
+    return run_node(LearnerNode, args, name="learner")
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from ..core.docgen import node_usage
 from ..core.node_params import NODES
 from ..core.params_file import check_ros_args
 from ..core.spec import ConfigError
@@ -25,6 +26,19 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)   # SIGHUP: the te
 def _one_line(text: str) -> str:
     """rcl's messages carry ', at /project/src/...c:NNN' source locations: drop them."""
     return re.sub(r",? at /\S+:\d+", "", " ".join(str(text).split()))
+
+
+def non_ros_args(argv: list[str]) -> list[str]:
+    """The arguments outside ``--ros-args ... [--]`` (rcl's own syntax)."""
+    out, in_ros = [], False
+    for arg in argv:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--" and in_ros:
+            in_ros = False
+        elif not in_ros:
+            out.append(arg)
+    return out
 
 
 def run_node(make: Callable[[], Node], args: list[str] | None = None,
@@ -40,6 +54,15 @@ def run_node(make: Callable[[], Node], args: list[str] | None = None,
     """
     argv = sys.argv if args is None else args
     who = name or (Path(argv[0]).stem if argv else "node")   # the node's spec name
+    plain = non_ros_args(list(argv[1:]))
+    if plain and plain[0] in ("-h", "--help") and who in NODES:
+        sys.stdout.write(node_usage(who))
+        return 0
+    if plain:       # rclpy would ignore them: `learner --params-file f` ran on the defaults
+        print(f"{who}: refusing to start: unexpected argument {plain[0]!r} (ROS arguments "
+              "go after --ros-args, e.g. --ros-args --params-file FILE -p NAME:=VALUE; "
+              "--help lists the parameters)", file=sys.stderr, flush=True)
+        return EXIT_CONFIG
     try:
         check_ros_args(list(argv[1:]), who if who in NODES else None)
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
