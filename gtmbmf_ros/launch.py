@@ -363,9 +363,12 @@ class Graph:
             threading.Thread(target=_pump, args=(name, p.stdout), daemon=True).start()
 
     def stop(self, grace: float = 15.0) -> None:
+        """SIGTERM to every node: a running node stops cleanly (run_node handles it as
+        Ctrl-C; the learner writes its final checkpoint); one still importing its modules
+        just ends, where SIGINT would print a KeyboardInterrupt traceback."""
         for p in self.procs.values():
             if p.poll() is None:
-                p.send_signal(signal.SIGINT)
+                p.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + grace
         for p in self.procs.values():
             try:

@@ -95,6 +95,19 @@ def test_sighup_stops_the_graph_like_sigint(ros_env, tmp_path):
     assert f"signal {int(signal.SIGHUP)}: stopping the graph" in ros_env.output(proc)
 
 
+def test_a_signal_while_the_nodes_start_is_quiet(ros_env, tmp_path):
+    """Ctrl-C (or a closed terminal) a moment after the start, while the nodes still import
+    torch and rclpy: they stop without a KeyboardInterrupt traceback, none is left."""
+    out = tmp_path / "run"
+    proc = ros_env.spawn_node("gtmbmf_ros.launch", ["--out", out, *_sets(LIGHT)])
+    ros_env.wait_output(proc, "[launch] started sim (pid", 60)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(60) == 130, ros_env.all_output()
+    text = ros_env.output(proc)
+    _all_gone(_started(text).values(), 10, ros_env)
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+
+
 def test_sigkill_of_the_launcher_takes_its_nodes(ros_env, tmp_path):
     out = tmp_path / "run"
     proc, pids = _start_launcher(ros_env, out, total_steps=100_000)
