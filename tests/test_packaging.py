@@ -335,15 +335,17 @@ os.execv(exe, [exe] + sys.argv[2:])
 @pytest.mark.ros
 @pytest.mark.slow
 def test_ros2_run_starts_every_node_from_the_venv(ros_env, tmp_path):
-    """With only `source .venv/setup.bash`, sim, policy, learner and recorder start from
-    lib/gtmbmf_ros, join the graph, and stop cleanly (exit 0) on SIGINT, as after ros2 run."""
+    """With only `source .venv/setup.bash`, sim, policy, learner, recorder and evaluator
+    start from lib/gtmbmf_ros, join the graph, and stop cleanly (exit 0) on SIGINT, as after
+    ros2 run."""
     import rosnet
     from probe import Probe
 
     prefix = Path(sys.prefix)
     env = {k: v for k, v in ros_env.env.items() if k != "AMENT_PREFIX_PATH"}
     args = {"sim": [], "policy": [], "learner": ["-p", f"out_dir:={tmp_path / 'run'}"],
-            "recorder": ["-p", f"record_dir:={tmp_path / 'bags'}"]}
+            "recorder": ["-p", f"record_dir:={tmp_path / 'bags'}"],
+            "evaluator": ["-p", f"out_dir:={tmp_path / 'evaluator'}"]}
     procs = {}
     probe = None
     try:
@@ -365,7 +367,7 @@ def test_ros2_run_starts_every_node_from_the_venv(ros_env, tmp_path):
             dead = [n for n, (p, _) in procs.items() if p.poll() is not None]
             assert not dead, f"{dead} exited early:\n{logs()}"
             return set(args) <= set(probe.node.get_node_names())
-        rosnet.wait_until(all_up, timeout=180, interval=0.2, msg=lambda: "all four nodes in "
+        rosnet.wait_until(all_up, timeout=180, interval=0.2, msg=lambda: "all five nodes in "
                           f"the graph; seen {probe.node.get_node_names()}\n{logs()}")
         for p, _ in procs.values():
             os.killpg(p.pid, signal.SIGINT)
