@@ -20,6 +20,7 @@ from ..core.evaluator import EvaluationRun, OfflineEvaluator, SnapshotTrigger
 from ..core.run_dir import SessionError
 from ..wire import DropCounter, WireError, load_schema, node_status
 from ..core.node_params import EVALUATOR_CONFIG, EVALUATOR_PARAMS
+from ..core.spec import ConfigError
 from .params import declare_config, declare_node_params
 from .runtime import run_node
 
@@ -36,8 +37,7 @@ class EvaluatorNode(Node):
             trigger = SnapshotTrigger(p["eval_period_s"], p["eval_every_versions"],
                                       p["eval_every_steps"])
         except ValueError as exc:
-            self.get_logger().fatal(f"refusing to start: {exc}")
-            raise SystemExit(f"evaluator: refusing to start: {exc}") from None
+            raise ConfigError(str(exc)) from None   # one line, exit 2 (run_node)
         self.evaluator = OfflineEvaluator(tc.env_id, tc.seed, tc.eval_episodes)
         env = self.evaluator.env
         self.dims = {"obs_dim": env.observation_space.shape[0],
@@ -156,7 +156,7 @@ class EvaluatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(EvaluatorNode, args)
+    return run_node(EvaluatorNode, args, name="evaluator")
 
 
 if __name__ == "__main__":
