@@ -1,7 +1,7 @@
 """Issue-16 bench 4a: wall-clock seconds to the first 10-episode evaluation >= -200 on the
 pendulum: GT-Mb-Mf (shipped config) vs our DDPG (same file, algo=ddpg) vs SB3 SAC (rl-zoo).
 
-    .venv/bin/pip install stable-baselines3==2.9.2 torch==2.13.0   # pin torch: no CUDA pull
+    make bench-venv        # stable-baselines3, torch kept at the pinned CPU build
     .venv/bin/python bench/wallclock.py [--seeds 5] [--methods gtmbmf,ddpg,sac]
                                         [--budget 4000] [--out runs/wallclock]
                                         [--variants "pe4bf16:plan_every=4,plan_precision=bf16"]
