@@ -117,6 +117,31 @@ def test_a_mismatched_checkpoint_is_refused_by_the_trainer_cli_with_one_line(tmp
         assert ck.read_bytes() == blob
 
 
+def test_a_final_checkpoint_that_cannot_be_written_is_not_success(tmp_path, monkeypatch,
+                                                                    capsys):
+    """The run's only copy of its last episodes is the final checkpoint: when it cannot be
+    written (full disk: one error line, the previous checkpoint kept), the trainer says so and
+    exits 1, so a script or the launcher never reads the run as complete."""
+    from gtmbmf_ros.core import session as session_mod
+    from gtmbmf_ros.core import trainer as trainer_mod
+
+    real = session_mod.Session.save
+
+    def save(self, payload, final=False):
+        if final:
+            self.log.error("no space left writing checkpoint.pt; previous checkpoint kept")
+            return False
+        return real(self, payload, final)
+    monkeypatch.setattr(session_mod.Session, "save", save)
+    sets = [a for k, v in {**TINY, "total_steps": 200, "algo": "ddpg"}.items()
+            for a in ("--set", f"{k}={v}")]
+    code = trainer_mod.main(["--quiet", "--out", str(tmp_path / "run"),
+                             "--config", str(ROOT / "config/pendulum.yaml"), *sets])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert "final checkpoint NOT written after 1 episodes, 200 env steps" in err, err
+
+
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     sets = [a for k, v in {**TINY, "total_steps": 1600, "algo": "ddpg"}.items()
             for a in ("--set", f"{k}={v}")]

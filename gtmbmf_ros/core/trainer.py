@@ -62,6 +62,7 @@ class Progress:
     evals: int = 0
     best_eval: float = float("-inf")
     stopped: bool = False       # stopped early (a signal), not at total_steps
+    checkpoint_failed: bool = False     # the final checkpoint could not be written
 
 
 class Trainer:
@@ -146,11 +147,10 @@ class Trainer:
         finally:
             self._bar.close()
             self._bar = None
-        if tc.checkpoint_every:
-            s.save(s.snapshot(), final=True)
+        failed = bool(tc.checkpoint_every) and not s.save(s.snapshot(), final=True)
         s.plot()
         return Progress(self.agent.schedule.episode, self.agent.env_steps, s.evals.rows,
-                        s.best_eval, stopped)
+                        s.best_eval, stopped, failed)
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -200,6 +200,10 @@ def main(argv: list[str] | None = None) -> int:
     p = trainer.train(stop.is_set)
     outputs = [n for n in ("episodes.csv", "evals.csv", "curve.png", "checkpoint.pt")
                if (trainer.out / n).exists()]
+    if p.checkpoint_failed:     # the error line above says why; a caller must not read success
+        print(f"final checkpoint NOT written after {p.episode} episodes, {p.env_steps} env "
+              f"steps; outputs in {trainer.out}/ ({', '.join(outputs)})", file=sys.stderr)
+        return 1
     if p.stopped:
         sig = signal.Signals(why.get("sig", signal.SIGINT))
         print(f"stopped by {sig.name} after {p.episode} episodes, {p.env_steps} env steps; "

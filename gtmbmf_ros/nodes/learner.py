@@ -97,6 +97,7 @@ class LearnerNode(Node):
         self.pub_status = self.create_publisher(s.msg_type(), s.topic, s.qos_profile())
         self.inbox: queue.Queue = queue.Queue(maxsize=self.params["inbox_size"])
         self.stopping = threading.Event()
+        self.close_failed = False          # the final checkpoint could not be written
         s = self.schemas["transition"]
         self.transition_subs = [
             self.create_subscription(s.msg_type(), topic(link.ns, s.topic),
@@ -272,7 +273,8 @@ class LearnerNode(Node):
         if self.cfg.trainer.checkpoint_every:
             with self.lock:
                 payload = self.session.snapshot()
-            self.session.save(payload, final=True)
+            if not self.session.save(payload, final=True):
+                self.close_failed = True      # run_node: exit status 1, not success
         self.session.plot()
 
 

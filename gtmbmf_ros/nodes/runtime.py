@@ -91,6 +91,8 @@ def run_node(make: Callable[[], Node], args: list[str] | None = None,
             close = getattr(node, "close", None)
             if close:
                 close()
+                if getattr(node, "close_failed", False) and code == 0:
+                    code = 1
             node.destroy_node()
         rclpy.try_shutdown()
     return code
