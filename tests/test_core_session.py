@@ -233,6 +233,28 @@ def test_restarted_and_lossy_streams(tmp_path):
     assert [int(r["length"]) for r in read_csv(tmp_path / "episodes.csv")][-2:] == [10, 25]
 
 
+def test_a_source_whose_count_ran_behind_ends_on_the_sessions_budget(tmp_path):
+    """A restarted learner books rows that reached it before its sim followed the learner's
+    (stale) count: the sim then runs the whole budget again from that count. The session
+    cuts the episode that reaches total_steps and learns from nothing after it."""
+    s = make(tmp_path / "run", total_steps=100)
+    st = Stream()
+    feed(s, "", st.rows(25) + st.rows(25))
+    r = make(tmp_path / "run", resume=True, total_steps=100)
+    st.episode = 3
+    feed(r, "", st.rows(25, last=False)[7:])    # the tail of an episode the sim gives up
+    st.episode = 2                              # the sim restarts from the learner's 2
+    dues = feed(r, "", st.rows(25) + st.rows(25))
+    assert r.episode_plan().train_steps == 100 and [d.finished for d in dues].count(True) == 1
+    rows = read_csv(tmp_path / "run" / "episodes.csv")
+    assert [int(x["length"]) for x in rows] == [25, 25, 18, 25, 7]     # the last one cut
+    assert len(r.agent.buffer) == 100
+    assert r.agent.buffer.truncated[99] == 1 and r.agent.buffer.terminated[99] == 0
+    feed(r, "", st.rows(5))                     # the sim's rows after the budget
+    assert len(r.agent.buffer) == 100 and r.agent.env_steps == 100
+    assert r.episode_plan().train_steps == 100 and "are booked: ignored" in r.log.text()
+
+
 def test_evaluation_blocks_and_finish(tmp_path):
     s = make(tmp_path, eval_every=1, eval_episodes=2, total_steps=50)
     st = Stream()

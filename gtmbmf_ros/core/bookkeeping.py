@@ -17,6 +17,7 @@ class SourceState:
     lost: int = 0                # gaps in seq (reliable topics should show 0)
     restarts: int = 0            # times seq went back (the sim restarted)
     broken_episodes: int = 0     # episodes closed because the stream moved on (restart/reset)
+    past_budget: int = 0         # training rows that came after the budget was booked
     open_episode: int | None = None
     open_eval: bool = False
     ep_return: float = 0.0

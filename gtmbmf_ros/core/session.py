@@ -224,6 +224,10 @@ class Session:
         elif st.open_episode is not None and (
                 (t.episode, t.eval) != (st.open_episode, st.open_eval) or t.step == 0):
             self._close_broken(src, due)         # reset, or the sim started it again
+        total = self.cfg.trainer.total_steps
+        if not t.eval and st.open_episode is None and src.episode_plan.train_steps >= total:
+            self._past_budget(src)
+            return self._after(due)
         if not t.eval and (st.eval_returns or src.episode_plan.eval_due):
             self._drop_partial_eval(src, "its source went on training")
             src.episode_plan.skip_pending_eval()
@@ -235,15 +239,18 @@ class Session:
                 self._end_eval_episode(src, due)
             return self._after(due)
         before = (a.random_phase(), a.schedule.stage)
+        # the budget is the session's: the row that reaches total_steps ends the episode, as
+        # the trainer cuts it, whatever the source thinks (a sim that followed a stale count)
+        cut = src.episode_plan.train_steps + st.ep_length >= total and not t.terminated
         st.open_rows.append(a.buffer.added)
-        a.observe(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.truncated)
+        a.observe(t.obs, t.action, t.reward, t.next_obs, t.terminated, t.truncated or cut)
         st.ingested += 1
         if self.lockstep:
             self._update(due)
         else:
             self.owed += 1
             self._forgive_over_cap()
-        if t.done:
+        if t.done or cut:
             self._end_train_episode(src, due)
         if before != (a.random_phase(), a.schedule.stage):
             due.weights = True
@@ -314,6 +321,16 @@ class Session:
             self._drop_partial_eval(src, "an evaluation episode was cut")
             return
         self._end_train_episode(src, due)
+
+    def _past_budget(self, src: Source) -> None:
+        """A training row after this source's budget is booked: not learned from, so the
+        run ends on exactly ``total_steps`` (the source's count was behind the session's)."""
+        st = src.state
+        st.past_budget += 1
+        if st.past_budget == 1:
+            self.log.warning(f"{source_key(src.name)}: training transitions after its "
+                             f"{self.cfg.trainer.total_steps} steps are booked: ignored "
+                             "(its sim counted fewer; it follows learner_progress)")
 
     def _drop_partial_eval(self, src: Source, why: str) -> None:
         st = src.state

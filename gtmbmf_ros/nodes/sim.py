@@ -271,6 +271,8 @@ class SimNode(Node):
             self.adopt(prog)
         elif self.learner_seen and ingested < self.ingested:
             self.learner_went_back(prog)
+        elif self.learner_seen and self.budget_done_there(prog):
+            self.follow_finished(prog)
         if ingested != self.ingested or not self.learner_seen:
             self.last_progress = time.monotonic()
         self.ingested, self.learner_seen = ingested, True
@@ -305,12 +307,31 @@ class SimNode(Node):
         self.get_logger().warning(
             f"learner went back from {self.ingested} to {prog['ingested']} training "
             "transitions (restarted): following its count, episode restarted")
-        if self.episode is not None:
-            ep = self.episode
+        self.abandon_episode()
+        self.adopt(prog, "the learner restarted")
+
+    def budget_done_there(self, prog: dict) -> bool:
+        """The learner has booked the whole budget while this training episode still counts
+        towards it here: the learner's count ran ahead of this sim's (it kept an episode
+        this sim had given up after a restart), and it takes no more training rows."""
+        ep, total = self.episode, self.cfg.trainer.total_steps
+        return ep is not None and not ep.eval and prog["train_steps"] >= total > \
+            self.episode_plan.train_steps + self.step_in_ep
+
+    def follow_finished(self, prog: dict) -> None:
+        self.get_logger().warning(
+            f"the learner has booked all {prog['train_steps']} training steps, this sim "
+            f"counted {self.episode_plan.train_steps + self.step_in_ep}: following its count")
+        self.abandon_episode()
+        self.adopt(prog, "its budget is done")
+
+    def abandon_episode(self) -> None:
+        """The episode in progress ends here without a final transition (cut)."""
+        ep = self.episode
+        if ep is not None:
             self.pub["episode"].publish(self.schemas["episode"].encode(
                 {"episode": ep.index, "return": self.ep_return, "length": self.step_in_ep,
                  "eval": int(ep.eval), "terminated": 0, "truncated": 1}))
-        self.adopt(prog, "the learner restarted")
 
     def on_command(self, msg) -> None:
         try:
