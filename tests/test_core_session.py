@@ -468,6 +468,35 @@ def test_decoupled_bookkeeping_at_arrival_updates_capped_at_one_per_transition(t
     assert r.owed == 30 and r.agent.critic_steps == 60 and len(r.agent.buffer) == 90
 
 
+def test_schedule_clock_updates_waits_for_the_learner(tmp_path):
+    """schedule_clock: updates. Decoupled: stage 1 ends (and H drops) only at an episode end
+    once the learner has trained on pretrain_steps (reduce_every_steps) transitions, however
+    many arrived; forgiven transitions were never trained on and do not count. Lockstep:
+    the same as counting env steps."""
+    over = {**SMALL, "learning_starts": 10, "pretrain_steps": 30, "reduce_every_steps": 30,
+            "horizon": 3, "schedule_clock": "updates", "total_steps": 1000}
+    s = Session(load_config("config/pendulum.yaml", over), SPACES, [""], out_dir=tmp_path,
+                log=Lines(), lockstep=False, max_owed_updates=40)
+    st = Stream()
+    feed(s, "", st.rows(30) + st.rows(30))
+    sch = s.agent.schedule
+    assert sch.stage == 1 and s.owed == 40 and s.forgiven == 20    # trained on 0 of 60
+    for _ in range(30):
+        s.train_step()
+    feed(s, "", st.rows(30))                   # trained on 30 at this episode's end
+    assert (sch.stage, sch.horizon) == (2, 3) and s.schedule_clock() == 30
+    feed(s, "", st.rows(30))
+    assert sch.horizon == 3                    # no update since: H holds
+    while s.train_step() is not None:
+        pass
+    feed(s, "", st.rows(30))
+    assert sch.horizon == 2 and s.schedule_clock() == 70    # 150 in: 30 owed, 50 forgiven
+    lock = Session(load_config("config/pendulum.yaml", over), SPACES, [""],
+                   out_dir=tmp_path / "lock", log=Lines())
+    feed(lock, "", st.rows(30))
+    assert lock.agent.schedule.stage == 2 and lock.schedule_clock() == lock.agent.env_steps
+
+
 def test_decoupled_owed_updates_capped_the_excess_forgiven_and_kept_across_resume(tmp_path):
     over = {**SMALL, "learning_starts": 20, "pretrain_episodes": 1}
     s = Session(load_config("config/pendulum.yaml", over), SPACES, [""], out_dir=tmp_path,

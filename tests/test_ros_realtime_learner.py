@@ -124,6 +124,8 @@ def test_realtime_learner_stops_and_dies_mid_run(ros_env, watcher, tmp_path):
     assert [int(r["episode"]) for r in rows] == list(range(len(rows)))
     out = ros_env.output(sim)
     assert "learner went back" in out or "came back with" in out, out[-4000:]
+    # the sim's run ends there too (it does not hold, waiting for a learner that is done)
+    ros_env.wait_output(sim, "run complete", 60)
     assert sim.poll() is None and policy.poll() is None
     print(f"\nreal-time learner stop + kill: {len(rows)} episodes booked "
           f"({sorted(int(r['length']) for r in rows)}), sim sent "

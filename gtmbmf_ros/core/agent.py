@@ -246,9 +246,11 @@ class Agent:
         self._label_uses += 1
         return self._labels
 
-    def end_episode(self) -> None:
+    def end_episode(self, clock: int | None = None) -> None:
+        """A training episode ended; ``clock``: what the schedule's step-counted knobs count
+        (``schedule_clock``), the env steps if not given."""
         self._warm = None
-        self.schedule.end_episode(self.env_steps)
+        self.schedule.end_episode(self.env_steps if clock is None else clock)
 
     # -- live changes --------------------------------------------------------------------
     def set_param(self, name: str, value) -> None:

@@ -38,6 +38,7 @@ ALGOS = ("gtmbmf", "ddpg", "mbmf", "mpc", "mve")
 LEARNERS = ("ddpg", "sac")
 PLAN_SAMPLING = ("uniform", "policy", "mixed")
 PLAN_PRECISION = ("exact", "fast", "bf16")
+SCHEDULE_CLOCKS = ("env_steps", "updates")
 PLANNERS = ("random", "cem", "mppi")
 DEVICE_FORMS = "auto, cpu, cuda or cuda:N"
 
@@ -201,6 +202,14 @@ class ScheduleConfig:
                                    "after it last changed.", 0, 10**10)
     imitation_steps: int = knob(0, "E_mb counted in env steps (0: count imitation_episodes).",
                                 0, 10**10)
+    schedule_clock: str = knob("env_steps", "What pretrain_steps, reduce_every_steps and "
+                               "imitation_steps count: env_steps (training transitions) or "
+                               "updates (transitions the learner has trained on: the same in "
+                               "lockstep; with a decoupled learner that falls behind a "
+                               "real-time robot, every stage still gets the updates it gets in "
+                               "lockstep, where counting transitions would run the imitation "
+                               "stage out with few updates).", choices=SCHEDULE_CLOCKS,
+                               read_only=True)
 
 
 @dataclass

@@ -4,7 +4,9 @@ Stage 1: model-free pre-training (E_p episodes); stage 2: model-based imitation 
 which drops by 1 every E_rd episodes; stage 3: model-free fine-tuning (H = 0).  E_p, E_rd and
 E_mb can instead be counted in env steps (``pretrain_steps`` etc.): on tasks that terminate
 early, the first episodes last a few steps, and an episode count would end imitation before the
-world model has seen any data.  Transitions still happen at episode ends, as in the paper.
+world model has seen any data; ``schedule_clock: updates`` counts them in transitions the
+learner has trained on, for decoupled learners that fall behind a real-time robot.
+Transitions still happen at episode ends, as in the paper.
 Its state can be read, set from outside (ROS parameters) and saved; a change takes effect at
 the next update because the agent reads the schedule on every update.
 """
@@ -24,8 +26,9 @@ class ScheduleState:
     stage: int = PRETRAIN
     horizon: int = 0          # current planning horizon H
     since_change: int = 0     # stage-2 episodes since H last changed
-    env_steps: int = 0        # env steps at the last episode end
-    change_step: int = 0      # env steps when H (or the stage) last changed
+    env_steps: int = 0        # the schedule clock at the last episode end: env steps, or
+                              # (schedule_clock: updates) transitions trained on
+    change_step: int = 0      # that clock when H (or the stage) last changed
 
 
 class Schedule:

@@ -322,6 +322,15 @@ class Session:
             return
         self._end_train_episode(src, due)
 
+    def schedule_clock(self) -> int:
+        """What the step-counted schedule knobs count now: the training transitions, or
+        (``schedule_clock: updates``) those the learner has trained on: not owed, not
+        forgiven. In lockstep both are the env steps."""
+        a = self.agent
+        if self.cfg.schedule.schedule_clock == "updates":
+            return a.env_steps - self.owed - self.forgiven
+        return a.env_steps
+
     def _past_budget(self, src: Source) -> None:
         """A training row after this source's budget is booked: not learned from, so the
         run ends on exactly ``total_steps`` (the source's count was behind the session's)."""
@@ -348,7 +357,7 @@ class Session:
                "length": st.ep_length, "stage": sch.stage, "horizon": sch.horizon,
                "wall_s": round(self.wall_s(), 3), "source": src.name}
         self.episodes.write(row)
-        a.end_episode()
+        a.end_episode(self.schedule_clock())
         src.episode_plan.done(Episode(False, src.episode_plan.train_episodes, 0), st.ep_length)
         st.close_episode()
         due.episode = row
