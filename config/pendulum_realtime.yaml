@@ -1,7 +1,8 @@
 # GT-Mb-Mf on a real-time robot (pendulum at 50 Hz): the shipped pendulum settings (only what
 # differs from the defaults, as config/pendulum.yaml) plus the real-time choices of
 # docs/realtime.md: no evaluation episodes on the robot (eval_every 0: they would take most of
-# its time), the evaluator node scores the actor on a simulated copy instead.
+# its time), the evaluator node scores the actor on a simulated copy instead; the schedule
+# counted in the learner's updates and cheaper imitation labels.
 #   python -m gtmbmf_ros.launch --params-file config/pendulum_realtime.yaml evaluator:=true
 /**:
   ros__parameters:
@@ -19,6 +20,15 @@
     # --- real time ---
     eval_every: 0               # no evaluation episodes on the robot (the evaluator
                                 # node runs eval_episodes, default 10, on a sim copy)
+    # the learner falls behind a 50 Hz robot: spend its compute where it counts
+    # (docs/results.md, issue 16 item 4b: 3 of 5 seeds at -200 within 60 robot-seconds with
+    # these four lines, none without them)
+    schedule_clock: updates     # stages count transitions the learner trained on, not the
+                                # robot's episodes (which ran imitation out in 10 updates each)
+    pretrain_steps: 400         # = pretrain_episodes 2 x 200 steps, on that clock
+    reduce_every_steps: 200     # = reduce_every 1 episode, on that clock
+    plan_every: 4               # one plan per update(), its labels for the 4 actor steps (4x)
+    plan_precision: fast        # the exact planner's labels up to ties, 1.5x faster
     out_dir: runs/pendulum_realtime
 
 /sim:

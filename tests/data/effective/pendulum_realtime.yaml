@@ -2,6 +2,9 @@
 # defaults + the file), pinned literally like the other tasks (tests/test_params_files.py).
 # The recorder's default topics gained evaluation and evaluator_status with the evaluator node.
 # learner (ddpg | sac) came later; every shipped task runs ddpg.
+# Session 9 changed it on purpose: schedule_clock updates (new), pretrain_steps 400,
+# reduce_every_steps 200, plan_every 4, plan_precision fast (real-time runs are not
+# seed-deterministic; the measurements behind it: docs/results.md, issue 16 item 4b).
 /**:
   ros__parameters:
     actor_hidden:
@@ -36,16 +39,17 @@
     plan_sampling: mixed
     plan_noise: 0.3
     plan_batch: 64
-    plan_every: 1
-    plan_precision: exact
+    plan_every: 4
+    plan_precision: fast
     algo: gtmbmf
     pretrain_episodes: 2
     horizon: 10
     reduce_every: 1
     imitation_episodes: 10
-    pretrain_steps: 0
-    reduce_every_steps: 0
+    pretrain_steps: 400
+    reduce_every_steps: 200
     imitation_steps: 0
+    schedule_clock: updates
     env_id: gtmbmf/MujocoPendulum-v0
     seed: 0
     total_steps: 4000
