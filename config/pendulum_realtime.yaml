@@ -21,8 +21,8 @@
     eval_every: 0               # no evaluation episodes on the robot (the evaluator
                                 # node runs eval_episodes, default 10, on a sim copy)
     # the learner falls behind a 50 Hz robot: spend its compute where it counts
-    # (docs/results.md, issue 16 item 4b: 3 of 5 seeds at -200 within 60 robot-seconds with
-    # these four lines, none without them)
+    # (docs/results.md, issue 16 item 4b, 5 seeds: -200 within 60 robot-seconds on 3 with
+    # these lines, on 2 with the last two alone, on none without them)
     schedule_clock: updates     # stages count transitions the learner trained on, not the
                                 # robot's episodes (which ran imitation out in 10 updates each)
     pretrain_steps: 400         # = pretrain_episodes 2 x 200 steps, on that clock
