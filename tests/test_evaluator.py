@@ -351,7 +351,13 @@ def test_realtime_config_is_the_shipped_one_with_real_time_choices():
     rt = load_config(root / "config" / "pendulum_realtime.yaml").flat()
     shipped = load_config(root / "config" / "pendulum.yaml").flat()
     assert {k: v for k, v in rt.items() if shipped[k] != v} == {
-        "eval_every": 0, "eval_episodes": 10, "out_dir": "runs/pendulum_realtime"}
+        "eval_every": 0, "eval_episodes": 10, "out_dir": "runs/pendulum_realtime",
+        # the real-time learner's clock and its cheaper labels (docs/realtime.md)
+        "schedule_clock": "updates", "pretrain_steps": 400, "reduce_every_steps": 200,
+        "plan_every": 4, "plan_precision": "fast"}
+    # on that clock the same schedule as the shipped episodes (200 steps each)
+    assert rt["pretrain_steps"] == shipped["pretrain_episodes"] * 200
+    assert rt["reduce_every_steps"] == shipped["reduce_every"] * 200
     doc = yaml.safe_load((root / "config" / "pendulum_realtime.yaml").read_text())
     assert doc["/sim"]["ros__parameters"] == {"lockstep": False, "control_rate": 50.0}
     ev = doc["/evaluator"]["ros__parameters"]
