@@ -318,6 +318,50 @@ def test_plan_every_shares_labels_within_an_env_step(plan_every, plans_per_step,
         assert states is first[0] and labels is first[1]
 
 
+def test_label_memory_fits_the_last_planner_calls_together(monkeypatch):
+    from gtmbmf_ros.core.agent import Agent
+    from gtmbmf_ros.core.config import Config
+    cfg = Config()
+    cfg.model.actor_hidden = cfg.model.critic_hidden = [16]
+    cfg.model.model_hidden = [16]
+    cfg.learn.batch_size, cfg.learn.learning_starts, cfg.learn.updates_per_step = 32, 32, 4
+    cfg.planner.num_samples, cfg.planner.plan_batch = 8, 8
+    cfg.planner.plan_every, cfg.planner.label_memory = 4, 3
+    agent = Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), cfg, 0)
+    rng = np.random.default_rng(0)
+    for _ in range(64):
+        o = rng.normal(size=3).astype(np.float32)
+        agent.observe(o, np.zeros(1, np.float32), 0.0, o, False, False)
+    agent.schedule.set(stage=2, horizon=2)
+    planned, fitted = [], []
+    plan_fn, step_fn = agent.plan, ddpg_module.imitation_step
+
+    def spy_plan(states):
+        out = plan_fn(states)
+        planned.append((states, out.action))
+        return out
+
+    def spy_step(actor, opt, states, labels):
+        fitted.append((states, labels))
+        return step_fn(actor, opt, states, labels)
+
+    agent.plan = spy_plan
+    monkeypatch.setattr(ddpg_module, "imitation_step", spy_step)
+    for _ in range(5):
+        agent.update()
+    assert len(planned) == 5 and len(fitted) == 20
+    for step in range(5):                 # every update of env step `step` fits calls
+        want = planned[max(0, step - 2):step + 1]           # step-2 .. step, oldest first
+        for states, labels in fitted[4 * step:4 * step + 4]:
+            assert torch.equal(states, torch.cat([s for s, _ in want]))
+            assert torch.equal(labels, torch.cat([a for _, a in want]))
+    agent.schedule.set(stage=3, horizon=0)       # leaving imitation forgets the labels
+    agent.update()
+    agent.schedule.set(stage=2, horizon=2)
+    agent.update()
+    assert len(planned) == 6 and torch.equal(fitted[-1][1], planned[-1][1])
+
+
 @pytest.mark.parametrize("twin", [False, True])
 def test_feature_major_value_is_the_same_function(twin):
     torch.manual_seed(0)

@@ -7,6 +7,7 @@ the next update.
 """
 from __future__ import annotations
 
+import collections
 import copy
 from typing import Sequence
 
@@ -78,6 +79,9 @@ class Agent:
         self.last_losses: dict[str, float] = {}
         self._labels: tuple[torch.Tensor, torch.Tensor] | None = None   # plan_every sharing
         self._label_uses = 0
+        # label_memory: the last planner calls' (states, labels), newest last
+        self._label_memory: collections.deque[tuple[torch.Tensor, torch.Tensor]] = \
+            collections.deque(maxlen=cfg.planner.label_memory)
         # cem/mppi acting: the previous env step's final mean, warm-starting the next step
         self._warm: torch.Tensor | None = None
 
@@ -167,6 +171,8 @@ class Agent:
             return {}
         losses: dict[str, float] = {}
         self._labels, self._label_uses = None, 0     # labels are shared within one env step
+        if not self.schedule.imitating:     # labels from before a stage change never return
+            self._label_memory.clear()
         if self.uses_model() and lc.model_updates_per_step > 0:
             refresh_normalizers(self.model, self.buffer)
             for _ in range(lc.model_updates_per_step):
@@ -243,8 +249,19 @@ class Agent:
         if self._labels is None or self._label_uses % pc.plan_every == 0:
             states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
             self._labels = (states, self.plan(states).action)
+            self._remember_labels(self._labels, pc.label_memory)
         self._label_uses += 1
-        return self._labels
+        if len(self._label_memory) <= 1:
+            return self._labels
+        return (torch.cat([s for s, _ in self._label_memory]),
+                torch.cat([a for _, a in self._label_memory]))
+
+    def _remember_labels(self, labels: tuple[torch.Tensor, torch.Tensor], size: int) -> None:
+        """Keep the newest call's labels among the last ``size`` (a live change of
+        label_memory takes effect at the next planner call)."""
+        if self._label_memory.maxlen != size:
+            self._label_memory = collections.deque(self._label_memory, maxlen=size)
+        self._label_memory.append(labels)
 
     def end_episode(self, clock: int | None = None) -> None:
         """A training episode ended; ``clock``: what the schedule's step-counted knobs count

@@ -163,6 +163,13 @@ class PlannerConfig:
                            "actor updates of an env step, which all fit the same plan_batch "
                            "states and labels (1: fresh labels for every update, as in the "
                            "paper; updates_per_step: one planner call per env step).", 1, 64)
+    label_memory: int = knob(1, "Imitation: each actor update fits the states and labels of "
+                             "the last this many planner calls together, the newest included "
+                             "(1: only the newest). With plan_every > 1 the updates between "
+                             "two calls then see more distinct labels for the same planner "
+                             "cost; calls older than the current env step are at most "
+                             "label_memory - 1 calls old. Not kept in checkpoints: a resumed "
+                             "run starts from an empty memory.", 1, 64)
     plan_precision: str = knob("exact", "exact: the planner's reference float32 arithmetic, "
                                "reproducible to the bit; fast: the same scores up to float "
                                "rounding from a model rollout with the normalisers folded "
