@@ -9,11 +9,15 @@ from gtmbmf_ros.core.trainer import Trainer
 @pytest.mark.learning
 @pytest.mark.timeout(3000)  # 1,500 s on 2 cores shared with ~7 other jobs (pytest.ini)
 def test_gtmbmf_improves_on_mujoco_pendulum(tmp_path):
-    # K 64 instead of the shipped 128: half the planner's CPU time in the suite; this test
-    # asks for a clear improvement, not for the shipped config's speed (docs/results.md)
+    # This test asks for a clear improvement through every stage, not for the shipped
+    # config's sample efficiency (docs/results.md), so it runs the cheap imitation labels:
+    # K 64, one planner call per env step shared by its 4 updates (fast labels, the last 4
+    # calls' labels together); the imitation stage costs about a tenth of the shipped one's
     cfg = load_config("config/pendulum.yaml", {"total_steps": 3000, "eval_every": 3,
                                                 "eval_episodes": 5, "checkpoint_every": 0,
-                                                "seed": 1, "num_samples": 64})
+                                                "seed": 1, "num_samples": 64,
+                                                "plan_every": 4, "plan_precision": "fast",
+                                                "label_memory": 4})
     Trainer(cfg, tmp_path, quiet=True).train()
     evals = [float(r["eval_return"]) for r in read_csv(tmp_path / "evals.csv")]
     stages = {r["stage"] for r in read_csv(tmp_path / "episodes.csv")}
