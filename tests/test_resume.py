@@ -72,6 +72,19 @@ def test_stopped_between_episodes_and_resumed_is_the_uninterrupted_run(tmp_path)
         {"1", "2", "3"}
 
 
+def test_stopped_mid_imitation_with_label_memory_is_the_uninterrupted_run(tmp_path):
+    # the stop falls between H 2 and H 1: the memory of labels spans it and must come back
+    over = {"horizon": 2, "updates_per_step": 2, "plan_every": 2, "label_memory": 3}
+    train(tmp_path / "straight", total_steps=800, **over)
+    train(tmp_path / "stopped", total_steps=400, **over)
+    train(tmp_path / "stopped", total_steps=800, resume=True, **over)
+    for name in ("episodes.csv", "evals.csv"):
+        a, b = table(tmp_path / "straight" / name), table(tmp_path / "stopped" / name)
+        assert a == b, name
+    stages = [r["stage"] for r in read_csv(tmp_path / "straight" / "episodes.csv")]
+    assert stages == ["1", "2", "2", "3"], stages
+
+
 def test_stopped_mid_episode_resumes_that_episode_once(tmp_path, capsys):
     out = tmp_path / "run"
     agent = {}

@@ -306,6 +306,8 @@ class Agent:
                         "opt_alpha": self.opt_alpha.state_dict()}} if self.sac else {}),
             "buffer": self.buffer.state_dict(exclude=exclude_rows),
             "schedule": self.schedule.state_dict(),
+            # label_memory spans env steps: kept, so a resumed run fits what it would have
+            "label_memory": [{"states": st, "labels": a} for st, a in self._label_memory],
             "counters": {"env_steps": self.env_steps - len(set(exclude_rows)),
                          "updates": self.updates, "critic_steps": self.critic_steps},
             "rng": {"numpy": self.rng.bit_generator.state, "planner": self.gen.get_state(),
@@ -324,6 +326,9 @@ class Agent:
             self.opt_alpha.load_state_dict(state["sac"]["opt_alpha"])
         self.buffer.load_state_dict(state["buffer"])
         self.schedule.load_state_dict(state["schedule"])
+        self._label_memory = collections.deque(
+            ((m["states"].to(self.device), m["labels"].to(self.device))
+             for m in state.get("label_memory", ())), maxlen=self.cfg.planner.label_memory)
         self.env_steps = int(state["counters"]["env_steps"])
         self.updates = int(state["counters"]["updates"])
         self.critic_steps = int(state["counters"].get("critic_steps", self.updates))

@@ -168,8 +168,7 @@ class PlannerConfig:
                              "(1: only the newest). With plan_every > 1 the updates between "
                              "two calls then see more distinct labels for the same planner "
                              "cost; calls older than the current env step are at most "
-                             "label_memory - 1 calls old. Not kept in checkpoints: a resumed "
-                             "run starts from an empty memory.", 1, 64)
+                             "label_memory - 1 calls old.", 1, 64)
     plan_precision: str = knob("exact", "exact: the planner's reference float32 arithmetic, "
                                "reproducible to the bit; fast: the same scores up to float "
                                "rounding from a model rollout with the normalisers folded "
