@@ -22,13 +22,16 @@
                                 # node runs eval_episodes, default 10, on a sim copy)
     # the learner falls behind a 50 Hz robot: spend its compute where it counts
     # (docs/results.md, issue 16 item 4b, 5 seeds: -200 within 60 robot-seconds on 3 with
-    # these lines, on 2 with the last two alone, on none without them)
+    # these lines, on 2 with plan_every + plan_precision alone, on none without them;
+    # label_memory moved the median from 56.5 to 47.5 robot-seconds)
     schedule_clock: updates     # stages count transitions the learner trained on, not the
                                 # robot's episodes (which ran imitation out in 10 updates each)
     pretrain_steps: 400         # = pretrain_episodes 2 x 200 steps, on that clock
     reduce_every_steps: 200     # = reduce_every 1 episode, on that clock
     plan_every: 4               # one plan per update(), its labels for the 4 actor steps (4x)
     plan_precision: fast        # the exact planner's labels up to ties, 1.5x faster
+    label_memory: 4             # each actor step fits the last 4 plans' labels: as many
+                                # distinct labels as one plan per actor step, at no cost
     out_dir: runs/pendulum_realtime
 
 /sim:

@@ -354,7 +354,7 @@ def test_realtime_config_is_the_shipped_one_with_real_time_choices():
         "eval_every": 0, "eval_episodes": 10, "out_dir": "runs/pendulum_realtime",
         # the real-time learner's clock and its cheaper labels (docs/realtime.md)
         "schedule_clock": "updates", "pretrain_steps": 400, "reduce_every_steps": 200,
-        "plan_every": 4, "plan_precision": "fast"}
+        "plan_every": 4, "plan_precision": "fast", "label_memory": 4}
     # on that clock the same schedule as the shipped episodes (200 steps each)
     assert rt["pretrain_steps"] == shipped["pretrain_episodes"] * 200
     assert rt["reduce_every_steps"] == shipped["reduce_every"] * 200

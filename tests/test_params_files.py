@@ -64,9 +64,12 @@ def test_effective_config_is_what_it_was(pinned):
     want = _pinned(pinned)
     task = ROOT / "config" / pinned.name
     got = load_config(task).flat()
-    for name, value in want["**"].items():     # a field added later keeps its default
+    for name, value in want["**"].items():
         assert name in got, f"{name} disappeared from the config"
         assert _same(got[name], value), (name, got[name], value)
+    defaults = Config().flat()
+    for name in got.keys() - want["**"].keys():     # a field added later keeps its default
+        assert _same(got[name], defaults[name]), (name, got[name], defaults[name])
     nodes = effective_nodes(task)
     for node in ("sim", "policy", "learner", "recorder"):
         for name, value in want[node].items():
