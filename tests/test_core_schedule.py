@@ -21,6 +21,18 @@ def test_gtmbmf_walks_pretrain_imitation_reductions_finetune():
     assert sch.episode == 10 and not sch.imitating
 
 
+def test_min_horizon_ends_imitation_instead_of_planning_below_it():
+    sch = Schedule(ScheduleConfig(algo="gtmbmf", pretrain_episodes=1, horizon=5, reduce_every=1,
+                                  min_horizon=3))
+    assert walk(sch, 6) == [(2, 5), (2, 4), (2, 3), (3, 0), (3, 0), (3, 0)]
+    # read at each reduction, so a live change applies to the next one
+    live = Schedule(ScheduleConfig(algo="gtmbmf", pretrain_episodes=1, horizon=5,
+                                   reduce_every=1))
+    assert walk(live, 2) == [(2, 5), (2, 4)]
+    live.cfg.min_horizon = 4
+    assert walk(live, 1) == [(3, 0)]
+
+
 def test_ddpg_never_imitates_and_mbmf_switches_hard():
     ddpg = Schedule(ScheduleConfig(algo="ddpg", pretrain_episodes=2, horizon=5))
     assert [s for s, _ in walk(ddpg, 4)] == [1, 3, 3, 3]

@@ -197,6 +197,13 @@ class ScheduleConfig:
                         "0 ends imitation (stage 3).", 0, 50)
     reduce_every: int = knob(2, "E_rd: stage-2 episodes between horizon reductions by 1.",
                              1, 1_000_000)
+    min_horizon: int = knob(1, "Beyond the paper: the last horizon the schedule imitates at; "
+                            "when a reduction would take H below it, imitation ends (stage 3) "
+                            "instead. 1: the paper (H runs down to 1). Why more: at H 1-2 the "
+                            "label is the argmax of r_hat + gamma Q'(f(s,a), mu'(.)) over a "
+                            "nearly flat score, steered by the critic's state gradient through "
+                            "the model rather than by rewards (docs/results.md, 'A stable "
+                            "imitation stage').", 1, 50)
     imitation_episodes: int = knob(10, "E_mb: length of the imitation stage for algo=mbmf.",
                                    1, 1_000_000)
     pretrain_steps: int = knob(0, "E_p counted in env steps (0: count pretrain_episodes). "

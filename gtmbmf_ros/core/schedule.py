@@ -98,6 +98,8 @@ class Schedule:
                 st.since_change = 0
                 st.change_step = st.env_steps
                 st.horizon = 0 if switch else st.horizon - 1
+                if st.horizon < cfg.min_horizon:
+                    st.horizon = 0
                 if st.horizon == 0:
                     st.stage = FINETUNE
 
