@@ -199,11 +199,10 @@ class ScheduleConfig:
                              1, 1_000_000)
     min_horizon: int = knob(1, "Beyond the paper: the last horizon the schedule imitates at; "
                             "when a reduction would take H below it, imitation ends (stage 3) "
-                            "instead. 1: the paper (H runs down to 1). Why more: at H 1-2 the "
-                            "label is the argmax of r_hat + gamma Q'(f(s,a), mu'(.)) over a "
-                            "nearly flat score, steered by the critic's state gradient through "
-                            "the model rather than by rewards (docs/results.md, 'A stable "
-                            "imitation stage').", 1, 50)
+                            "instead. 1: the paper (H runs down to 1). The pendulum's labels "
+                            "are worst at H 1-2, but ending at 3 did not make its runs hold "
+                            "-200 more often (docs/results.md, 'A stable imitation stage').",
+                            1, 50)
     imitation_episodes: int = knob(10, "E_mb: length of the imitation stage for algo=mbmf.",
                                    1, 1_000_000)
     pretrain_steps: int = knob(0, "E_p counted in env steps (0: count pretrain_episodes). "

@@ -1,0 +1,26 @@
+"""bench/imitation_probe.py judges labels with the pendulum's closed-form dynamics: they must be
+the env's, or its verdicts say nothing about the task that was trained."""
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gtmbmf_ros.envs import make_env
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+from imitation_probe import observe, true_step  # noqa: E402
+
+
+def test_closed_form_dynamics_are_the_envs():
+    env = make_env("gtmbmf/MujocoPendulum-v0", seed=0).unwrapped
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        th, thd = rng.uniform(-np.pi, np.pi), rng.uniform(-8, 8)
+        u = rng.uniform(-3, 3)      # beyond the box: both clip
+        env.set_state(th, thd)
+        obs, reward, *_ = env.step(np.array([u], dtype=np.float32))
+        t_th, t_thd, t_r = true_step(torch.tensor([th]), torch.tensor([thd]),
+                                     torch.tensor([u], dtype=torch.float32))
+        np.testing.assert_allclose(observe(t_th, t_thd)[0].numpy(), obs, atol=1e-5)
+        assert abs(float(t_r[0]) - reward) < 1e-4
