@@ -15,6 +15,7 @@ import numpy as np
 import torch
 
 from . import ddpg, sac
+from .blend import blend_weight, blended_step
 from .algos import algorithm, learner_problem
 from .config import Config, spec_by_name
 from .device import resolve_device
@@ -50,6 +51,7 @@ class Agent:
         self.gen = torch.Generator(device=self.device).manual_seed(seed + 1)
         self.low = torch.as_tensor(act_low, dtype=torch.float32)
         self.high = torch.as_tensor(act_high, dtype=torch.float32)
+        self._half = ((self.high - self.low) / 2).to(self.device)    # blend's action unit
         m, lc = cfg.model, cfg.learn
         # built on the host, then moved: the same seed gives the same initial weights anywhere
         actor_cls = GaussianActor if self.sac else Actor
@@ -203,7 +205,12 @@ class Agent:
         self.critic_steps += 1
         if self.critic_steps % lc.policy_delay:
             return out
-        if self.schedule.imitating:
+        if self.schedule.imitating and self.cfg.schedule.blend_horizon:
+            def ascend_q():
+                q = self.critic(batch.obs, self.actor(batch.obs))
+                return -q.mean(), q
+            out.update(self._blended_step(batch, ascend_q))
+        elif self.schedule.imitating:
             states, labels = self._imitation_batch(batch)
             out["imitation_loss"] = ddpg.imitation_step(self.actor, self.opt_actor, states,
                                                         labels)
@@ -227,7 +234,13 @@ class Agent:
         self.critic_steps += 1
         if self.critic_steps % lc.policy_delay:
             return out
-        if self.schedule.imitating:
+        if self.schedule.imitating and self.cfg.schedule.blend_horizon:
+            def soft_policy_loss():
+                a, log_prob = self.actor.sample(batch.obs)
+                q = self.critic.value(batch.obs, a)
+                return (alpha * log_prob - q).mean(), q
+            out.update(self._blended_step(batch, soft_policy_loss))
+        elif self.schedule.imitating:
             states, labels = self._imitation_batch(batch)
             out["imitation_loss"] = sac.imitation_step(self.actor, self.opt_actor, states,
                                                        labels)
@@ -239,6 +252,16 @@ class Agent:
             out["entropy"] = -log_prob.mean().item()
         out["alpha"] = self.alpha
         ddpg.soft_update(self.critic_t, self.critic, lc.tau)
+        return out
+
+    def _blended_step(self, batch, model_free) -> dict[str, float]:
+        """Stage 2's actor step with ``blend_horizon``: imitation weighted by the live H
+        against the learner's own loss ``model_free`` on the minibatch (core/blend.py)."""
+        states, labels = self._imitation_batch(batch)
+        weight = blend_weight(self.schedule.horizon, self.cfg.schedule.blend_horizon)
+        out = blended_step(self.actor, self.opt_actor, states, labels, self._half, weight,
+                           model_free)
+        out["imitation_weight"] = weight
         return out
 
     def _imitation_batch(self, batch) -> tuple[torch.Tensor, torch.Tensor]:

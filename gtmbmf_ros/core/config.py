@@ -203,6 +203,13 @@ class ScheduleConfig:
                             "are worst at H 1-2, but ending at 3 did not make its runs hold "
                             "-200 more often (docs/results.md, 'A stable imitation stage').",
                             1, 50)
+    blend_horizon: int = knob(0, "Beyond the paper: in stage 2 the actor's loss moves from "
+                              "imitating the planner to the learner's own actor loss as H "
+                              "falls: w x the MSE to the labels (in half action ranges) + "
+                              "(1 - w) x 2.5 x DDPG's -Q(s, mu(s)) (learner sac: SAC's policy "
+                              "loss, alpha still held) over the batch's mean |Q| (TD3+BC's "
+                              "form), w = min(1, H / blend_horizon). 0: imitation alone down "
+                              "to H 1, then DDPG (the paper).", 0, 50)
     imitation_episodes: int = knob(10, "E_mb: length of the imitation stage for algo=mbmf.",
                                    1, 1_000_000)
     pretrain_steps: int = knob(0, "E_p counted in env steps (0: count pretrain_episodes). "

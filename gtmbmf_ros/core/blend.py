@@ -1,0 +1,57 @@
+"""A gradual actor objective for stage 2 (``blend_horizon``, beyond the paper).
+
+The paper's actor imitates the planner's labels by MSE down to H = 1 and switches to DDPG's
+gradient at H = 0. On the pendulum the labels get worse as H falls (docs/results.md, "A stable
+imitation stage": truly worse than mu(s) on 13-20 % of states at H 10, 30-58 % at H 1, while a
+step along the critic's dQ/da is worse on 6-14 %), and runs fall back in the last imitation
+episodes and right after the switch. Blending moves the actor's loss from one teacher to the
+other as H falls:
+
+    loss = w * mean(((mu(s_l) - label) / half)^2) + (1 - w) * DPG_SCALE * L_mf / mean|Q|,
+    w = min(1, H / blend_horizon)
+
+with ``L_mf`` the learner's own actor loss on the minibatch (ddpg: -Q(s, mu(s)); sac:
+alpha log pi(a|s) - min Q(s, a), a ~ pi), divided by the batch's mean |Q| (detached) so the
+trade-off does not depend on the task's reward scale, and actions measured in half action
+ranges: TD3+BC's normalisation (Fujimoto and Gu, 2021), whose weight 2.5 is DPG_SCALE. At
+H >= blend_horizon it is imitation alone (the paper's loss up to the constant scale of the
+actions), at H = 0 the learner's own loss, which is what stage 3 runs.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+import torch.nn.functional as F
+
+DPG_SCALE = 2.5     # TD3+BC's alpha: the model-free term's weight against the action MSE
+
+
+def blend_weight(horizon: int, blend_horizon: int) -> float:
+    """The imitation term's weight w at the live horizon (1: imitation only)."""
+    if blend_horizon <= 0:
+        return 1.0
+    return min(1.0, max(0, horizon) / blend_horizon)
+
+
+def blended_step(actor: torch.nn.Module, opt: torch.optim.Optimizer,
+                 label_states: torch.Tensor, labels: torch.Tensor, half: torch.Tensor,
+                 weight: float,
+                 model_free: Callable[[], tuple[torch.Tensor, torch.Tensor]]) -> dict[str, float]:
+    """One actor step on the blended loss, in the actor's parameters only (no critic weight
+    gradients, as in ``ddpg.dpg_step``). ``model_free()`` returns (the learner's actor loss,
+    the Q values it was computed from), both carrying gradients to the actor; it is not called
+    at weight 1. Returns the raw imitation MSE (the paper's loss, comparable across objectives)
+    and, when it was computed, the model-free loss."""
+    mu = actor(label_states)
+    out = {"imitation_loss": F.mse_loss(mu.detach(), labels).item()}
+    loss = weight * ((mu - labels) / half).pow(2).mean()
+    if weight < 1.0:
+        mf_loss, q = model_free()
+        loss = loss + (1.0 - weight) * DPG_SCALE * mf_loss / q.abs().mean().detach().clamp_min(1e-6)
+        out["actor_loss"] = mf_loss.item()
+    params = [p for p in actor.parameters() if p.requires_grad]
+    for p, g in zip(params, torch.autograd.grad(loss, params)):
+        p.grad = g
+    opt.step()
+    return out

@@ -1,0 +1,86 @@
+"""blend_horizon: stage 2's actor loss moving from imitation to the learner's own loss as H
+falls (core/blend.py), on toy problems whose answers are known."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from gtmbmf_ros.core import ddpg
+from gtmbmf_ros.core.agent import Agent
+from gtmbmf_ros.core.blend import blend_weight, blended_step
+from gtmbmf_ros.core.networks import Actor
+
+from test_core_learning_units import drive, small_cfg
+
+LOW, HIGH = np.array([-2.0], np.float32), np.array([2.0], np.float32)
+
+
+def test_weight_falls_with_the_horizon_and_zero_means_imitation_only():
+    assert [blend_weight(h, 10) for h in (20, 10, 5, 1, 0)] == [1.0, 1.0, 0.5, 0.1, 0.0]
+    assert blend_weight(3, 0) == 1.0 and blend_weight(1, 0) == 1.0
+
+
+def fit(weight: float, steps: int = 300) -> float:
+    """Train a small actor on the blended loss where the labels say -1 and a toy critic
+    Q(s, a) = -(a - 1)^2 - 10 says +1; return its mean action."""
+    torch.manual_seed(0)
+    actor = Actor(2, 1, [32], torch.tensor(LOW), torch.tensor(HIGH))
+    opt = ddpg.adam(actor.parameters(), 3e-3)
+    obs = torch.randn(64, 2)
+    labels = torch.full((64, 1), -1.0)
+    half = torch.tensor([2.0])
+
+    def ascend_q():
+        q = -(actor(obs)[:, 0] - 1.0).pow(2) - 10.0
+        return -q.mean(), q
+
+    for _ in range(steps):
+        out = blended_step(actor, opt, obs, labels, half, weight, ascend_q)
+    assert ("actor_loss" in out) == (weight < 1.0)
+    with torch.no_grad():
+        return float(actor(obs).mean())
+
+
+def test_the_blend_follows_the_labels_at_weight_one_and_the_critic_at_zero():
+    imitate, ascend, half_way = fit(1.0), fit(0.0), fit(0.5)
+    assert imitate == pytest.approx(-1.0, abs=0.05)
+    assert ascend == pytest.approx(1.0, abs=0.05)
+    assert imitate + 0.2 < half_way < ascend - 0.2     # a trade-off, neither teacher alone
+
+
+def test_the_critic_term_is_scale_free():
+    """Normalising by mean |Q| makes the trade-off independent of the reward scale: the same
+    weight lands at the same action when Q is 100x larger."""
+    def fit_scaled(scale: float) -> float:
+        torch.manual_seed(0)
+        actor = Actor(2, 1, [32], torch.tensor(LOW), torch.tensor(HIGH))
+        opt = ddpg.adam(actor.parameters(), 3e-3)
+        obs = torch.randn(64, 2)
+
+        def ascend_q():
+            q = scale * (-(actor(obs)[:, 0] - 1.0).pow(2) - 10.0)
+            return -q.mean(), q
+        for _ in range(300):
+            blended_step(actor, opt, obs, torch.full((64, 1), -1.0), torch.tensor([2.0]), 0.5,
+                         ascend_q)
+        with torch.no_grad():
+            return float(actor(obs).mean())
+    assert fit_scaled(1.0) == pytest.approx(fit_scaled(100.0), abs=0.05)
+
+
+@pytest.mark.parametrize("learner", ["ddpg", "sac"])
+def test_agent_blends_in_stage_2_by_the_live_horizon(learner):
+    cfg = small_cfg()
+    cfg.learn.learner = learner
+    cfg.schedule.horizon, cfg.schedule.reduce_every, cfg.schedule.blend_horizon = 3, 2, 4
+    agent = Agent(3, 1, LOW, HIGH, cfg, 0)
+    drive(agent, 40)                    # stage 1 ends: stage 2 at H 3
+    assert agent.schedule.imitating and agent.schedule.horizon == 3
+    drive(agent, 5, seed=1, episode_len=1000)
+    losses = agent.last_losses
+    assert losses["imitation_weight"] == pytest.approx(0.75)
+    assert "imitation_loss" in losses and "actor_loss" in losses
+    agent.set_param("blend_horizon", 0)     # live: imitation alone again
+    drive(agent, 2, seed=2, episode_len=1000)
+    assert "imitation_weight" not in agent.last_losses and "actor_loss" not in agent.last_losses
