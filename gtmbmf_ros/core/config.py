@@ -209,7 +209,10 @@ class ScheduleConfig:
                               "(1 - w) x 2.5 x DDPG's -Q(s, mu(s)) (learner sac: SAC's policy "
                               "loss, alpha still held) over the batch's mean |Q| (TD3+BC's "
                               "form), w = min(1, H / blend_horizon). 0: imitation alone down "
-                              "to H 1, then DDPG (the paper).", 0, 50)
+                              "to H 1, then DDPG (the paper). 10 on the pendulum's cheap "
+                              "labels (plan_every 4, label_memory 4): -200 held to the end on "
+                              "18 of 20 seeds instead of 13 (docs/results.md, 'Session 12').",
+                              0, 50)
     imitation_episodes: int = knob(10, "E_mb: length of the imitation stage for algo=mbmf.",
                                    1, 1_000_000)
     pretrain_steps: int = knob(0, "E_p counted in env steps (0: count pretrain_episodes). "
