@@ -86,6 +86,10 @@ class LearnerNode(Node):
             if reason:
                 raise ConfigError(f"stage: {start_stage}: {reason}")
         self.lock = FairRLock()     # executor callbacks are never starved by training
+        # held from a transition's ingest until a schedule change it made is mirrored into the
+        # parameters, and by the heartbeat's progress: nobody sees a count whose stage and H
+        # a get_parameters would still answer with the old values
+        self.handoff = threading.Lock()
         self.exit_code, self.finished = None, False     # exit_code ends run_node's spin
         self.drops = DropCounter(lambda m: log.warning(m))
         self.schemas = {n: load_schema(n) for n in ("transition", "learner_progress",
@@ -179,8 +183,10 @@ class LearnerNode(Node):
             source, t = self.inbox.get(timeout=0.1)
         except queue.Empty:
             return
-        with self.lock:
-            due = self.session.ingest(self.links[source].ns, t)
+        with self.handoff:
+            with self.lock:
+                due = self.session.ingest(self.links[source].ns, t)
+            self._mirror_schedule(due)
         self.carry_out(due)
 
     def _decoupled_step(self) -> None:
@@ -193,8 +199,10 @@ class LearnerNode(Node):
         except queue.Empty:
             pass
         if items:
-            with self.lock:
-                dues = [self.session.ingest(self.links[i].ns, t) for i, t in items]
+            with self.handoff:
+                with self.lock:
+                    dues = [self.session.ingest(self.links[i].ns, t) for i, t in items]
+                self._mirror_schedule(*dues)
             ckpt = next((d.checkpoint for d in reversed(dues) if d.checkpoint), None)
             for due in dues:
                 due.checkpoint = None               # the newest one is written once
@@ -209,6 +217,17 @@ class LearnerNode(Node):
         if due is not None or self.finished:
             self.carry_out(due or Due())
 
+    def _mirror_schedule(self, *dues) -> None:
+        """Mirror the live stage and H into the parameters once if any of ``dues`` changed
+        them (and clear the flags, so carry_out does not mirror again)."""
+        if not any(d.schedule_changed for d in dues):
+            return
+        for d in dues:
+            d.schedule_changed = False
+        with self.lock:
+            live = self.session.live()
+        self.gate.mirror(live)
+
     def carry_out(self, due) -> None:
         """Do what the session said is due: checkpoint (written without the lock), weights,
         progress, mirrored parameters, the progress line, the end of the run."""
@@ -216,12 +235,9 @@ class LearnerNode(Node):
             self.session.save(due.checkpoint)
         if due.weights:
             self.publish_weights()
+        self._mirror_schedule(due)          # before the progress that reports its cause
         if due.progress is not None:
             self.publish_progress(due.source)
-        if due.schedule_changed:
-            with self.lock:
-                live = self.session.live()
-            self.gate.mirror(live)
         if due.report:
             self.get_logger().info(due.report)
         if due.finished:
@@ -251,7 +267,8 @@ class LearnerNode(Node):
                     link.progress.publish(s.encode(values))
 
     def publish_status(self) -> None:
-        self.publish_progress()            # doubles as a heartbeat for sims that join late
+        with self.handoff:
+            self.publish_progress()        # doubles as a heartbeat for sims that join late
         with self.lock:
             values = self.session.status()
             inbox = self.inbox.qsize()
