@@ -377,11 +377,11 @@ class Graph:
                 p.kill()
                 p.wait()
 
-    def wait(self, main: str, stop: threading.Event) -> tuple[str, int] | None:
+    def wait(self, main: str, signals: list[int]) -> tuple[str, int] | None:
         """Block until ``main`` exits, any other node exits (a sim or policy never ends by
-        itself, so that is a failure), or ``stop`` is set: (name, exit code) of the node
-        that ended, None on ``stop``."""
-        while not stop.is_set():
+        itself, so that is a failure), or a signal lands in ``signals``: (name, exit code) of
+        the node that ended, None on a signal."""
+        while not signals:
             for name, p in self.procs.items():
                 code = p.poll()
                 if code is None:
@@ -389,7 +389,8 @@ class Graph:
                 if name != main:
                     say(f"[launch] {name} exited with {code}; stopping the graph\n")
                 return name, code
-            stop.wait(0.2)
+            time.sleep(0.2)
+        say(f"[launch] signal {signals[0]}: stopping the graph\n")
         return None
 
 
@@ -484,20 +485,18 @@ def main(argv: list[str] | None = None) -> int:
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("PYTHONUNBUFFERED", "1")
-    stop = threading.Event()
-
-    def on_signal(signum, _frame):
-        say(f"[launch] signal {signum}: stopping the graph\n")
-        stop.set()
-
+    # The handler only appends (atomic, no lock): one that printed or set an Event could
+    # deadlock or raise a reentrant-write error when a second signal interrupted the first
+    # (Ctrl-C under a shell's job control and a kill a moment later).
+    signals: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, on_signal)
+        signal.signal(sig, lambda signum, _frame: signals.append(signum))
     pairs = f", {args.pairs} sim+policy pairs" if args.pairs > 1 else ""
     say(f"[launch] params {run.params_file}, run directory {run.out}, "
         f"discovery {env['ROS_AUTOMATIC_DISCOVERY_RANGE']}{pairs}\n")
     graph = Graph()
     graph.start(run.plan, env)
-    ended = graph.wait("learner", stop)
+    ended = graph.wait("learner", signals)
     graph.stop()
     code, how = exit_status(ended)
     say(outputs_line(run.out, how))

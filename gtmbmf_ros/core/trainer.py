@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -193,11 +192,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"trainer: refusing to start: {exc}", file=sys.stderr)
         return 2
     # a signal only asks to stop: the loop ends after the step in progress, never inside an
-    # update or a checkpoint write, and the final checkpoint is written
-    stop, why = threading.Event(), {}
+    # update or a checkpoint write, and the final checkpoint is written. The handler only
+    # appends (no lock: a second Ctrl-C interrupting the first handler cannot deadlock).
+    got: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda n, _f: (why.setdefault("sig", n), stop.set()))
-    p = trainer.train(stop.is_set)
+        signal.signal(sig, lambda n, _f: got.append(n))
+    p = trainer.train(lambda: bool(got))
     outputs = [n for n in ("episodes.csv", "evals.csv", "curve.png", "checkpoint.pt")
                if (trainer.out / n).exists()]
     if p.checkpoint_failed:     # the error line above says why; a caller must not read success
@@ -205,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
               f"steps; outputs in {trainer.out}/ ({', '.join(outputs)})", file=sys.stderr)
         return 1
     if p.stopped:
-        sig = signal.Signals(why.get("sig", signal.SIGINT))
+        sig = signal.Signals(got[0] if got else signal.SIGINT)
         print(f"stopped by {sig.name} after {p.episode} episodes, {p.env_steps} env steps; "
               f"outputs in {trainer.out}/ ({', '.join(outputs)}); continue with --resume")
         return 128 + int(sig)

@@ -2,9 +2,7 @@
 from __future__ import annotations
 
 import re
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import Callable
 
@@ -18,9 +16,9 @@ from ..core.docgen import node_usage
 from ..core.node_params import NODES
 from ..core.params_file import check_ros_args
 from ..core.spec import ConfigError
+from .stopping import StopSignals
 
 EXIT_CONFIG = 2          # as the trainer and the launcher: the input was refused
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)   # SIGHUP: the terminal closed
 
 
 def _one_line(text: str) -> str:
@@ -45,8 +43,9 @@ def run_node(make: Callable[[], Node], args: list[str] | None = None,
              name: str | None = None) -> int:
     """Create the node and spin until SIGINT/SIGTERM/SIGHUP or until it sets ``exit_code``.
 
-    Signals only set a flag: a KeyboardInterrupt must never land in the middle of a callback
-    (a checkpoint or bag write). The loop then ends and the node's ``close()`` (final
+    Signals only set a flag (``stopping.StopSignals``, which also ends a process still alive
+    30 s later): a KeyboardInterrupt must never land in the middle of a callback (a
+    checkpoint or bag write). The loop then ends and the node's ``close()`` (final
     checkpoint, files) runs on every way out. A node ends its own run (the learner at
     ``total_steps``) by setting ``exit_code``. A params file or ``-p`` that the launcher would
     refuse (``core.params_file``), one ROS cannot parse, or a value the node's spec refuses
@@ -65,20 +64,19 @@ def run_node(make: Callable[[], Node], args: list[str] | None = None,
         return EXIT_CONFIG
     try:
         check_ros_args(list(argv[1:]), who if who in NODES else None)
+        # before rclpy.init: the threads DDS starts must inherit the signal block
+        stop = StopSignals(who)
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except (ConfigError, _rclpy.RCLError) as exc:   # e.g. a params file rcl cannot parse
         print(f"{who}: refusing to start: {_one_line(exc)}", file=sys.stderr, flush=True)
         return EXIT_CONFIG
-    stop = threading.Event()
-    for sig in STOP_SIGNALS:
-        signal.signal(sig, lambda *_: stop.set())
     node = None
     code = 0
     try:
         node = make()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not stop.is_set() and getattr(node, "exit_code", None) is None:
+        while rclpy.ok() and not stop.stopped and getattr(node, "exit_code", None) is None:
             executor.spin_once(timeout_sec=0.1)
         code = getattr(node, "exit_code", None) or 0
     except ConfigError as exc:
