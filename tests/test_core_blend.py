@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from gtmbmf_ros.core import ddpg
+from gtmbmf_ros.core import blend, ddpg
 from gtmbmf_ros.core.agent import Agent
 from gtmbmf_ros.core.blend import blend_weight, blended_step
 from gtmbmf_ros.core.networks import Actor
@@ -84,3 +84,54 @@ def test_agent_blends_in_stage_2_by_the_live_horizon(learner):
     agent.set_param("blend_horizon", 0)     # live: imitation alone again
     drive(agent, 2, seed=2, episode_len=1000)
     assert "imitation_weight" not in agent.last_losses and "actor_loss" not in agent.last_losses
+
+
+def test_q_filter_keeps_the_labels_the_critic_rates_above_the_actor():
+    """A toy critic Q(s, a) = -(a - s0)^2 prefers actions near s0; the actor outputs ~0. A
+    label is kept exactly when it is nearer s0 than the actor's own action."""
+    torch.manual_seed(0)
+    actor = Actor(2, 1, [8], torch.tensor(LOW), torch.tensor(HIGH))
+    with torch.no_grad():
+        for p in actor.parameters():
+            p.zero_()                       # mu(s) = 0 for every state
+    states = torch.tensor([[1.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [-1.0, 0.0]])
+    labels = torch.tensor([[0.8], [-0.5], [-1.5], [1.0]])
+
+    def q(s, a):
+        return -(a[:, 0] - s[:, 0]).pow(2)
+    keep = blend.q_filter(actor, q, states, labels)
+    assert keep.tolist() == [1.0, 0.0, 1.0, 0.0]
+
+
+def test_filtered_rows_get_no_imitation_gradient():
+    """With every row filtered out and weight 1 the step leaves the actor as it was; with the
+    rows kept it moves it toward the labels."""
+    def step(keep):
+        torch.manual_seed(0)
+        actor = Actor(2, 1, [8], torch.tensor(LOW), torch.tensor(HIGH))
+        before = [p.detach().clone() for p in actor.parameters()]
+        opt = ddpg.adam(actor.parameters(), 1e-2)
+        out = blended_step(actor, opt, torch.randn(16, 2), torch.full((16, 1), 1.5),
+                           torch.tensor([2.0]), 1.0, None, keep)
+        moved = sum(float((p.detach() - b).abs().sum()) for p, b in zip(actor.parameters(), before))
+        return out, moved
+    out, moved = step(torch.zeros(16))
+    assert moved == 0.0 and out["labels_kept"] == 0.0
+    out, moved = step(torch.ones(16))
+    assert moved > 0.0 and out["labels_kept"] == 1.0
+
+
+@pytest.mark.parametrize("learner", ["ddpg", "sac"])
+def test_agent_filters_labels_in_stage_2(learner):
+    cfg = small_cfg()
+    cfg.learn.learner = learner
+    cfg.schedule.horizon, cfg.schedule.reduce_every, cfg.schedule.q_filter = 3, 2, True
+    agent = Agent(3, 1, LOW, HIGH, cfg, 0)
+    drive(agent, 40)
+    assert agent.schedule.imitating
+    drive(agent, 5, seed=1, episode_len=1000)
+    kept = agent.last_losses["labels_kept"]
+    assert 0.0 <= kept <= 1.0 and "actor_loss" not in agent.last_losses   # no blend: no RL term
+    agent.set_param("q_filter", False)      # live: the paper's loss again
+    drive(agent, 2, seed=2, episode_len=1000)
+    assert "labels_kept" not in agent.last_losses

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 
 from . import ddpg, sac
-from .blend import blend_weight, blended_step
+from .blend import blend_weight, blended_step, q_filter
 from .algos import algorithm, learner_problem
 from .config import Config, spec_by_name
 from .device import resolve_device
@@ -205,7 +205,7 @@ class Agent:
         self.critic_steps += 1
         if self.critic_steps % lc.policy_delay:
             return out
-        if self.schedule.imitating and self.cfg.schedule.blend_horizon:
+        if self.schedule.imitating and self._shaped_imitation:
             def ascend_q():
                 q = self.critic(batch.obs, self.actor(batch.obs))
                 return -q.mean(), q
@@ -234,7 +234,7 @@ class Agent:
         self.critic_steps += 1
         if self.critic_steps % lc.policy_delay:
             return out
-        if self.schedule.imitating and self.cfg.schedule.blend_horizon:
+        if self.schedule.imitating and self._shaped_imitation:
             def soft_policy_loss():
                 a, log_prob = self.actor.sample(batch.obs)
                 q = self.critic.value(batch.obs, a)
@@ -259,10 +259,18 @@ class Agent:
         against the learner's own loss ``model_free`` on the minibatch (core/blend.py)."""
         states, labels = self._imitation_batch(batch)
         weight = blend_weight(self.schedule.horizon, self.cfg.schedule.blend_horizon)
+        keep = (q_filter(self.actor, self.critic.value, states, labels)
+                if self.cfg.schedule.q_filter else None)
         out = blended_step(self.actor, self.opt_actor, states, labels, self._half, weight,
-                           model_free)
-        out["imitation_weight"] = weight
+                           model_free, keep)
+        if self.cfg.schedule.blend_horizon:
+            out["imitation_weight"] = weight
         return out
+
+    @property
+    def _shaped_imitation(self) -> bool:
+        """Stage 2's actor step goes through core/blend.py (else the paper's plain MSE)."""
+        return bool(self.cfg.schedule.blend_horizon) or self.cfg.schedule.q_filter
 
     def _imitation_batch(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
         """(states, planner labels) for one imitation step: the planner runs on the first

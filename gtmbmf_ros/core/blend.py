@@ -34,18 +34,36 @@ def blend_weight(horizon: int, blend_horizon: int) -> float:
     return min(1.0, max(0, horizon) / blend_horizon)
 
 
+def q_filter(actor: torch.nn.Module, q_value: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+             states: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """1.0 for the rows whose label the critic rates above the actor's own action,
+    Q(s, label) > Q(s, mu(s)), else 0.0 (Nair et al., 2018, "Overcoming exploration in
+    reinforcement learning with demonstrations"): a planner label worse than what the actor
+    already does, by the critic that also scores the planner's terminal state, is not
+    imitated."""
+    with torch.no_grad():
+        return (q_value(states, labels) > q_value(states, actor(states))).float().view(-1)
+
+
 def blended_step(actor: torch.nn.Module, opt: torch.optim.Optimizer,
                  label_states: torch.Tensor, labels: torch.Tensor, half: torch.Tensor,
                  weight: float,
-                 model_free: Callable[[], tuple[torch.Tensor, torch.Tensor]]) -> dict[str, float]:
+                 model_free: Callable[[], tuple[torch.Tensor, torch.Tensor]],
+                 keep: torch.Tensor | None = None) -> dict[str, float]:
     """One actor step on the blended loss, in the actor's parameters only (no critic weight
     gradients, as in ``ddpg.dpg_step``). ``model_free()`` returns (the learner's actor loss,
     the Q values it was computed from), both carrying gradients to the actor; it is not called
-    at weight 1. Returns the raw imitation MSE (the paper's loss, comparable across objectives)
-    and, when it was computed, the model-free loss."""
+    at weight 1. ``keep`` (``q_filter``): a 0/1 weight per label row; the imitation term is
+    the mean over all rows of the kept rows' errors, so it fades as fewer labels are kept.
+    Returns the raw imitation MSE (the paper's loss, comparable across objectives) and, when
+    it was computed, the model-free loss."""
     mu = actor(label_states)
     out = {"imitation_loss": F.mse_loss(mu.detach(), labels).item()}
-    loss = weight * ((mu - labels) / half).pow(2).mean()
+    rows = ((mu - labels) / half).pow(2).mean(dim=1)
+    if keep is not None:
+        rows = rows * keep
+        out["labels_kept"] = keep.mean().item()
+    loss = weight * rows.mean()
     if weight < 1.0:
         mf_loss, q = model_free()
         loss = loss + (1.0 - weight) * DPG_SCALE * mf_loss / q.abs().mean().detach().clamp_min(1e-6)

@@ -213,6 +213,11 @@ class ScheduleConfig:
                               "labels (plan_every 4, label_memory 4): -200 held to the end on "
                               "18 of 20 seeds instead of 13 (docs/results.md, 'Session 12').",
                               0, 50)
+    q_filter: bool = knob(False, "Beyond the paper (Nair et al. 2018's Q-filter): in stage 2 "
+                          "the actor imitates a label only where the critic rates it above the "
+                          "actor's own action, Q(s, label) > Q(s, mu(s)); the other rows drop "
+                          "out of the imitation term (it shrinks as labels lose to the actor). "
+                          "With blend_horizon the model-free term is unchanged.")
     imitation_episodes: int = knob(10, "E_mb: length of the imitation stage for algo=mbmf.",
                                    1, 1_000_000)
     pretrain_steps: int = knob(0, "E_p counted in env steps (0: count pretrain_episodes). "
