@@ -1,11 +1,13 @@
 """First and sustained threshold crossings of finished runs (evals.csv), per run and median.
 
-    .venv/bin/python bench/crossings.py [--threshold -200] RUN_DIR [RUN_DIR ...]
+    .venv/bin/python bench/crossings.py [--threshold -200] [--png F] RUN_DIR [RUN_DIR ...]
 
 first: env steps of the first eval >= threshold. sustained: env steps after which every later
 eval of the run stays >= threshold (None if the last eval is below: not sustained within the
 run's budget). Runs are grouped by their directory name without the ``_s<seed>`` suffix;
 unfinished runs (no ``done.json``, the bench scripts' marker) are left out unless ``--partial``.
+``--png``: per group, the share of its runs at or above the threshold at each eval (what the
+sustained figure summarises) and the median eval return, against env steps.
 """
 from __future__ import annotations
 
@@ -32,18 +34,46 @@ def sustained(evals: list[dict], threshold: float) -> int | None:
     return at
 
 
+def plot(groups: dict[str, list[list[dict]]], threshold: float, png: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, (share, ret) = plt.subplots(1, 2, figsize=(11, 4))
+    for name, curves in groups.items():
+        n = min(len(c) for c in curves)          # equal-length episodes: the same eval steps
+        x = [int(r["env_steps"]) for r in curves[0][:n]]
+        y = np.array([[float(r["eval_return"]) for r in c[:n]] for c in curves])
+        share.plot(x, (y >= threshold).mean(0) * 100, marker=".", label=f"{name} ({len(curves)})")
+        ret.plot(x, np.median(y, 0), marker=".", label=name)
+    share.set_ylabel(f"runs with eval >= {threshold:g} (%)")
+    ret.set_ylabel("median eval return")
+    ret.axhline(threshold, color="grey", lw=0.8, ls="--")
+    for ax in (share, ret):
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    share.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=100)
+    plt.close(fig)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--threshold", type=float, default=-200.0)
     ap.add_argument("--partial", action="store_true", help="include unfinished runs")
+    ap.add_argument("--png", type=Path, help="write the share-above-threshold figure here")
     ap.add_argument("runs", nargs="+")
     args = ap.parse_args()
     groups: dict[str, list[tuple[str, int | None, int | None, int]]] = {}
+    curves: dict[str, list[list[dict]]] = {}
     for d in map(Path, args.runs):
         evals = read_csv(d / "evals.csv") if (d / "evals.csv").exists() else []
         if not evals or not (args.partial or (d / "done.json").exists()):
             continue
         name = re.sub(r"_s\d+$", "", d.name)
+        curves.setdefault(name, []).append(evals)
         groups.setdefault(name, []).append((d.name, steps_to(evals, args.threshold),
                                             sustained(evals, args.threshold),
                                             int(evals[-1]["env_steps"])))
@@ -55,6 +85,9 @@ def main() -> None:
                for col in ([r[1] for r in rows], [r[2] for r in rows])]
         print(f"{name}: {len(rows)} runs, median first {med[0]:.0f}, median sustained "
               f"{med[1]:.0f} (inf: not reached / not sustained by the run's last eval)")
+    if args.png:
+        plot(curves, args.threshold, args.png)
+        print(f"wrote {args.png}")
 
 
 if __name__ == "__main__":
