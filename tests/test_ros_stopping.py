@@ -100,3 +100,17 @@ def test_a_stuck_node_ignores_later_signals_until_the_grace(ros_env):
     assert p.wait(30) == 128 + signal.SIGTERM, ros_env.all_output()
     assert time.monotonic() - t0 >= 4.0
     assert "after SIGTERM" in ros_env.output(p)
+
+
+def test_a_stop_and_continue_is_not_a_stop_signal(ros_env):
+    """SIGSTOP / SIGCONT (a debugger, a job-control suspend, the reliability tests' frozen
+    policy) longer than the watcher's poll: the node goes on, and a SIGTERM still stops it."""
+    p = _start(ros_env, "ok")
+    p.send_signal(signal.SIGSTOP)
+    time.sleep(1.5)
+    p.send_signal(signal.SIGCONT)
+    time.sleep(2.0)
+    assert p.poll() is None and "CLOSE" not in ros_env.output(p), ros_env.all_output()
+    p.send_signal(signal.SIGTERM)
+    assert p.wait(30) == 0, ros_env.all_output()
+    assert "CLOSED" in ros_env.output(p)

@@ -4,13 +4,16 @@ SIGINT, SIGTERM and SIGHUP are blocked in the main thread before rclpy starts, s
 that rcl, Fast DDS and the node create afterwards inherits the block: no stop signal ever
 interrupts a DDS thread's system call. (When one could, a SIGTERM that arrived while a policy
 node was starting left it alive in futex waits for good, deaf to further signals.) The
-watcher thread takes them with ``sigtimedwait`` and sets ``event``; the main loop sees it
-between callbacks, so a signal never lands inside a checkpoint or bag write.
+watcher thread is the one thread that unblocks them, so the kernel delivers them there;
+CPython's C-level handler writes the signal number to the wakeup pipe, the watcher reads it
+and sets ``event``, and the main loop sees that between callbacks, so a signal never lands
+inside a checkpoint or bag write. A few threads exist before the block (torch starts one on
+import) and could also be chosen; their signals reach the same pipe. The Python-level handler
+does nothing: it is there so that the disposition is not the default (terminate).
 
-A few threads exist before the block (torch starts one on import) and could still be
-chosen for a process-directed signal. The handler installed for them does nothing; what
-matters is that CPython's C-level handler writes the signal number to the wakeup pipe, from
-whichever thread, and the watcher reads that pipe too.
+Not ``sigtimedwait``: CPython 3.11's returns an uninitialised siginfo, whose signal number can
+read as SIGINT, when the process is stopped past its timeout (SIGSTOP / SIGCONT, as a
+debugger or the reliability tests do), which ended a node that nobody asked to stop.
 
 A process that has not ended ``grace_s`` after the first stop signal is stuck somewhere
 (a node's ``close()`` takes well under a second for the pendulum, a few seconds for a full
@@ -21,6 +24,7 @@ a little later at kernel level: SIGALRM's default action needs no Python.
 from __future__ import annotations
 
 import os
+import select
 import signal
 import threading
 import time
@@ -51,7 +55,7 @@ class StopSignals:
         signal.set_wakeup_fd(write, warn_on_full_buffer=False)
         for sig in STOP_SIGNALS:
             signal.signal(sig, _ignore)
-        # created after the block, so it inherits it (sigtimedwait takes only blocked signals)
+        # created after the block; it unblocks the signals for itself alone
         threading.Thread(target=self._watch, name="stop-signals", daemon=True).start()
 
     @property
@@ -59,9 +63,10 @@ class StopSignals:
         return self.event.is_set()
 
     def _next(self, timeout: float) -> int | None:
-        info = signal.sigtimedwait(STOP_SIGNALS, timeout)
-        if info is not None:
-            return info.si_signo
+        """The first stop signal that reached the wakeup pipe within ``timeout`` s."""
+        ready, _, _ = select.select([self._read], [], [], timeout)
+        if not ready:
+            return None
         try:
             got = os.read(self._read, 64)
         except BlockingIOError:
@@ -70,9 +75,11 @@ class StopSignals:
         return wanted[0] if wanted else None
 
     def _watch(self) -> None:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)   # the one taker
         deadline = None
         while True:
-            sig = self._next(0.25)
+            wait = 0.25 if deadline is None else max(0.0, min(0.25, deadline - time.monotonic()))
+            sig = self._next(wait)
             if sig is not None and self.signum is None:
                 self.signum = sig
                 deadline = time.monotonic() + self.grace_s
