@@ -353,8 +353,16 @@ def main() -> None:
     if args.rounds == 0:          # only the extras (--labels, --compile, --profile)
         return
     variants = parse_variants(args.variants) if args.variants else VARIANTS
-    runs = [Run(name, load_config(CONFIG, over), state, old if name == BASELINE else None)
-            for name, over in variants.items()]
+    # a variant on another learner (learner=sac) starts from its own learner's stage 1
+    states = {base.learn.learner: state}
+    runs = []
+    for name, over in variants.items():
+        cfg = load_config(CONFIG, over)
+        if cfg.learn.learner not in states:
+            states[cfg.learn.learner] = pretrained_state(
+                load_config(CONFIG, {**TODAY, "seed": 0, "learner": cfg.learn.learner}))
+        runs.append(Run(name, cfg, states[cfg.learn.learner],
+                        old if name == BASELINE else None))
     peaks, peaks_bf16 = [], []
     for r in range(args.rounds):
         for h in horizons:
