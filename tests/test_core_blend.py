@@ -135,3 +135,63 @@ def test_agent_filters_labels_in_stage_2(learner):
     agent.set_param("q_filter", False)      # live: the paper's loss again
     drive(agent, 2, seed=2, episode_len=1000)
     assert "labels_kept" not in agent.last_losses
+
+
+def test_normalised_step_is_the_blend_at_weight_zero():
+    """Stage 3's step after a blend: the same parameter change as blended_step at w = 0, i.e.
+    DDPG's gradient scaled by DPG_SCALE / mean |Q| (plain SGD, so the change is the gradient)."""
+    def change(step) -> list[torch.Tensor]:
+        torch.manual_seed(0)
+        actor = Actor(2, 1, [16], torch.tensor(LOW), torch.tensor(HIGH))
+        before = [p.detach().clone() for p in actor.parameters()]
+        opt = torch.optim.SGD(actor.parameters(), lr=1.0)
+        obs = torch.randn(32, 2)
+        step(actor, opt, obs, lambda: -50.0 * (actor(obs)[:, 0] - 1.0).pow(2) - 300.0)
+        return [p.detach() - b for p, b in zip(actor.parameters(), before)]
+
+    def plain(actor, opt, obs, q):
+        loss = -q().mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    def carried_on(actor, opt, obs, q):
+        values = q()
+        assert blend.normalised_step(actor, opt, -values.mean(), values) > 0
+
+    def blended(actor, opt, obs, q):
+        def ascend_q():
+            values = q()
+            return -values.mean(), values
+        blended_step(actor, opt, obs, torch.zeros(32, 1), torch.tensor([2.0]), 0.0, ascend_q)
+
+    with torch.no_grad():
+        torch.manual_seed(0)
+        actor = Actor(2, 1, [16], torch.tensor(LOW), torch.tensor(HIGH))
+        q = -50.0 * (actor(torch.randn(32, 2))[:, 0] - 1.0).pow(2) - 300.0
+    scale = blend.DPG_SCALE / float(q.abs().mean())
+    for a, b, c in zip(change(plain), change(carried_on), change(blended)):
+        torch.testing.assert_close(b, scale * a)
+        torch.testing.assert_close(c, b)
+
+
+@pytest.mark.parametrize("learner", ["ddpg", "sac"])
+@pytest.mark.parametrize("blend_horizon", [0, 4])
+def test_stage_3_keeps_the_blends_loss_only_after_a_blend(monkeypatch, learner, blend_horizon):
+    """With blend_horizon on, stage 3's actor steps go through normalised_step (the blend's
+    H = 0 end); without it they are the learner's plain loss (the paper's DDPG)."""
+    from gtmbmf_ros.core import agent as agent_module
+    calls = []
+    real = agent_module.normalised_step
+    monkeypatch.setattr(agent_module, "normalised_step",
+                        lambda *a: calls.append(1) or real(*a))
+    cfg = small_cfg()
+    cfg.learn.learner = learner
+    cfg.schedule.horizon, cfg.schedule.reduce_every = 1, 1
+    cfg.schedule.blend_horizon = blend_horizon
+    agent = Agent(3, 1, LOW, HIGH, cfg, 0)
+    drive(agent, 120)                  # stage 1, one H 1 episode, then stage 3
+    assert agent.schedule.stage == 3 and "actor_loss" in agent.last_losses
+    assert bool(calls) == bool(blend_horizon)
+
+

@@ -15,8 +15,8 @@ import numpy as np
 import torch
 
 from . import ddpg, sac
-from .blend import blend_weight, blended_step, q_filter
-from .algos import algorithm, learner_problem
+from .blend import blend_weight, blended_step, normalised_step, q_filter
+from .algos import IMITATION, algorithm, learner_problem
 from .config import Config, spec_by_name
 from .device import resolve_device
 from .model_learning import model_step, refresh_normalizers
@@ -214,6 +214,9 @@ class Agent:
             states, labels = self._imitation_batch(batch)
             out["imitation_loss"] = ddpg.imitation_step(self.actor, self.opt_actor, states,
                                                         labels)
+        elif self._blend_carries_on:
+            q = self.critic(batch.obs, self.actor(batch.obs))
+            out["actor_loss"] = normalised_step(self.actor, self.opt_actor, -q.mean(), q)
         else:
             out["actor_loss"] = ddpg.dpg_step(self.actor, self.critic, self.opt_actor, batch.obs)
         ddpg.soft_update(self.actor_t, self.actor, lc.tau)
@@ -244,6 +247,12 @@ class Agent:
             states, labels = self._imitation_batch(batch)
             out["imitation_loss"] = sac.imitation_step(self.actor, self.opt_actor, states,
                                                        labels)
+        elif self._blend_carries_on:
+            a, log_prob = self.actor.sample(batch.obs)
+            q = self.critic.value(batch.obs, a)
+            out["actor_loss"] = normalised_step(self.actor, self.opt_actor,
+                                                (alpha * log_prob - q).mean(), q)
+            log_prob = log_prob.detach()
         else:
             out["actor_loss"], log_prob = sac.policy_step(self.actor, self.critic,
                                                           self.opt_actor, batch.obs, alpha)
@@ -266,6 +275,13 @@ class Agent:
         if self.cfg.schedule.blend_horizon:
             out["imitation_weight"] = weight
         return out
+
+    @property
+    def _blend_carries_on(self) -> bool:
+        """Stage 3 keeps the blend's H = 0 loss (core/blend.py): a method that imitates, with
+        ``blend_horizon`` on."""
+        return (bool(self.cfg.schedule.blend_horizon) and IMITATION in self.algorithm.stages
+                and not self.algorithm.acts_with_planner)
 
     @property
     def _shaped_imitation(self) -> bool:

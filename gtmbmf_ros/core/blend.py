@@ -15,7 +15,11 @@ alpha log pi(a|s) - min Q(s, a), a ~ pi), divided by the batch's mean |Q| (detac
 trade-off does not depend on the task's reward scale, and actions measured in half action
 ranges: TD3+BC's normalisation (Fujimoto and Gu, 2021), whose weight 2.5 is DPG_SCALE. At
 H >= blend_horizon it is imitation alone (the paper's loss up to the constant scale of the
-actions), at H = 0 the learner's own loss, which is what stage 3 runs.
+actions), at H = 0 the learner's own loss. Stage 3 after a blended stage 2 keeps that H = 0
+form (``normalised_step``): the plain loss would be DPG_SCALE / mean|Q| times smaller than
+the one Adam's statistics were built on (about 1/80 on the pendulum), and with Adam's slow
+second moment a sudden 80x larger gradient means steps several times the learning rate for
+hundreds of updates.
 """
 from __future__ import annotations
 
@@ -66,10 +70,29 @@ def blended_step(actor: torch.nn.Module, opt: torch.optim.Optimizer,
     loss = weight * rows.mean()
     if weight < 1.0:
         mf_loss, q = model_free()
-        loss = loss + (1.0 - weight) * DPG_SCALE * mf_loss / q.abs().mean().detach().clamp_min(1e-6)
+        loss = loss + (1.0 - weight) * normalised(mf_loss, q)
         out["actor_loss"] = mf_loss.item()
+    _actor_step(actor, opt, loss)
+    return out
+
+
+def normalised(mf_loss: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    """The model-free term at full weight: DPG_SCALE x the learner's loss over the batch's
+    mean |Q| (detached: a scale, not something to optimise)."""
+    return DPG_SCALE * mf_loss / q.abs().mean().detach().clamp_min(1e-6)
+
+
+def normalised_step(actor: torch.nn.Module, opt: torch.optim.Optimizer,
+                    mf_loss: torch.Tensor, q: torch.Tensor) -> float:
+    """Stage 3's actor step after a blended stage 2: the blend at w = 0, so the loss's scale
+    carries on from stage 2's last episodes. Returns the learner's plain loss."""
+    _actor_step(actor, opt, normalised(mf_loss, q))
+    return mf_loss.item()
+
+
+def _actor_step(actor: torch.nn.Module, opt: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+    """Step the actor's parameters only: autograd.grad skips the critic's weight gradients."""
     params = [p for p in actor.parameters() if p.requires_grad]
     for p, g in zip(params, torch.autograd.grad(loss, params)):
         p.grad = g
     opt.step()
-    return out

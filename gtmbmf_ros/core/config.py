@@ -207,11 +207,13 @@ class ScheduleConfig:
                               "imitating the planner to the learner's own actor loss as H "
                               "falls: w x the MSE to the labels (in half action ranges) + "
                               "(1 - w) x 2.5 x DDPG's -Q(s, mu(s)) (learner sac: SAC's policy "
-                              "loss, alpha still held) over the batch's mean |Q| (TD3+BC's "
-                              "form), w = min(1, H / blend_horizon). 0: imitation alone down "
-                              "to H 1, then DDPG (the paper). 10 on the pendulum's cheap "
-                              "labels (plan_every 4, label_memory 4): -200 held to the end on "
-                              "18 of 20 seeds instead of 13 (docs/results.md, 'Session 12').",
+                              "loss, alpha still held) over the batch's "
+                              "mean |Q| (TD3+BC's form), w = min(1, H / blend_horizon); stage "
+                              "3 keeps that loss at w = 0, so its scale does not jump at the "
+                              "switch. 0: imitation alone down to H 1, then DDPG (the paper). "
+                              "10 on the pendulum's cheap labels (plan_every 4, label_memory "
+                              "4): -200 held to the end on 18 of 20 seeds instead of 13 "
+                              "(docs/results.md, 'Session 12').",
                               0, 50)
     q_filter: bool = knob(False, "Beyond the paper (Nair et al. 2018's Q-filter): in stage 2 "
                           "the actor imitates a label only where the critic rates it above the "
