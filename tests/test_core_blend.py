@@ -195,3 +195,22 @@ def test_stage_3_keeps_the_blends_loss_only_after_a_blend(monkeypatch, learner, 
     assert bool(calls) == bool(blend_horizon)
 
 
+
+
+@pytest.mark.parametrize("blend_horizon, tuned", [(0, False), (3, False), (4, True)])
+def test_sac_tunes_alpha_in_stage_2_only_while_its_entropy_term_is_in(blend_horizon, tuned):
+    """Under the blend, SAC's policy loss (with its alpha log pi term) enters stage 2's actor
+    loss at w < 1, so alpha tunes there; at w = 1 (H >= blend_horizon, or no blend) the loss
+    is imitation alone and alpha is held."""
+    cfg = small_cfg()
+    cfg.learn.learner = "sac"
+    cfg.schedule.horizon, cfg.schedule.reduce_every = 3, 2
+    cfg.schedule.blend_horizon = blend_horizon
+    agent = Agent(3, 1, LOW, HIGH, cfg, 0)
+    drive(agent, 40)
+    assert agent.schedule.imitating and agent.schedule.horizon == 3
+    before = agent.alpha
+    drive(agent, 5, seed=1, episode_len=1000)
+    assert agent.schedule.imitating
+    assert (agent.alpha != before) == tuned
+    assert ("alpha_loss" in agent.last_losses) == tuned

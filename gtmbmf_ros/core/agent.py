@@ -226,9 +226,10 @@ class Agent:
     def _sac_step(self) -> dict[str, float]:
         """SAC's update (SB3's order of the losses): the soft TD target at the alpha in force,
         the critic, then every policy_delay-th critic step the actor (SAC's loss, or imitation
-        in stage 2), alpha and the critic's target. Stage 2 holds alpha: the actor's loss
-        there has no entropy term, so tuning alpha against an std nothing trains would only
-        drift it."""
+        in stage 2), alpha and the critic's target. Alpha is tuned whenever the actor's loss
+        has SAC's entropy term: in stage 3, and in stage 2 under ``blend_horizon`` once the
+        model-free term is in (w < 1). The paper's imitation (w = 1) has none, so stage 2
+        holds alpha there: tuning it against an std nothing trains would only drift it."""
         lc = self.cfg.learn
         batch = self.buffer.sample(lc.batch_size, self.rng, self.device)
         alpha = self.alpha
@@ -238,11 +239,17 @@ class Agent:
         if self.critic_steps % lc.policy_delay:
             return out
         if self.schedule.imitating and self._shaped_imitation:
+            drawn: list[torch.Tensor] = []      # the draws' log pi, if the SAC term was in
+
             def soft_policy_loss():
                 a, log_prob = self.actor.sample(batch.obs)
+                drawn.append(log_prob.detach())
                 q = self.critic.value(batch.obs, a)
                 return (alpha * log_prob - q).mean(), q
             out.update(self._blended_step(batch, soft_policy_loss))
+            if drawn:
+                out["alpha_loss"] = sac.alpha_step(self.log_alpha, self.opt_alpha, drawn[0],
+                                                   self.target_entropy)
         elif self.schedule.imitating:
             states, labels = self._imitation_batch(batch)
             out["imitation_loss"] = sac.imitation_step(self.actor, self.opt_actor, states,

@@ -93,7 +93,8 @@ class LearnConfig:
                         "(exploration_noise only noises algo mpc's planner actions; target_noise "
                         "unused) and evaluates with the mean action. Stage 2: the mean action imitates the planner's labels by "
                         "MSE (a likelihood would fit the std to the planner's sampling "
-                        "spread) and alpha is held; the critic learns by the soft TD target; "
+                        "spread) and alpha is held (tuned under blend_horizon once SAC's loss "
+                        "is in the blend); the critic learns by the soft TD target; "
                         "the planner's terminal value is min Q'(s_H, a) - alpha log pi(a|s_H) "
                         "at the mean action a (deterministic, so sampling noise cannot win "
                         "the argmax). Not with algo mve.", choices=LEARNERS, read_only=True)
@@ -207,7 +208,7 @@ class ScheduleConfig:
                               "imitating the planner to the learner's own actor loss as H "
                               "falls: w x the MSE to the labels (in half action ranges) + "
                               "(1 - w) x 2.5 x DDPG's -Q(s, mu(s)) (learner sac: SAC's policy "
-                              "loss, alpha still held) over the batch's "
+                              "loss, alpha tuned while that term is in) over the batch's "
                               "mean |Q| (TD3+BC's form), w = min(1, H / blend_horizon); stage "
                               "3 keeps that loss at w = 0, so its scale does not jump at the "
                               "switch. 0: imitation alone down to H 1, then DDPG (the paper). "

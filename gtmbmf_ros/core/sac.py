@@ -73,7 +73,7 @@ def imitation_step(actor: GaussianActor, opt: torch.optim.Optimizer, obs: torch.
     SAC should explore; its gradient grows as 1 / std^2 as the std shrinks, and a label on the
     box's edge has no finite pre-tanh value. The std head gets no direct gradient here, so
     stage 2 explores with the spread stage 1 left (alpha is held, see Agent), and SAC's own
-    loss takes it over again in stage 3.
+    loss takes it over again in stage 3 (or, with blend_horizon, as it enters the blend).
     """
     loss = F.mse_loss(actor(obs), labels)
     opt.zero_grad(set_to_none=True)
