@@ -22,8 +22,12 @@ pytest.importorskip("Box2D", reason="the box2d extra is not installed (make venv
 CONFIG = graph.REPO / "config" / "lunar_lander.yaml"
 DIMS = {"obs_dim": 8, "act_dim": 2}
 TERMINAL_REWARD = 100.0     # LunarLander's reward on its terminal step: -100 crash, +100 at rest
-# every stage (E_p 50 steps, then H 1 for one episode, then H 0), no evaluation; small nets
-RUN = {"total_steps": 400, "random_steps": 50, "pretrain_steps": 50,
+# every stage (E_p 200 steps, then H 1 for one episode, then H 0), no evaluation; small nets.
+# Stage 1 acts at random (seeded; random_steps covers it), so its crashes are the same in
+# every run (at steps 62 and 212 here, the second ending stage 1): how often a learned policy
+# crashes depends on which weights it holds when, i.e. on the machine's load (with E_p 50 a
+# policy that had learned to hover crashed only twice in 350 steps in one CI run).
+RUN = {"total_steps": 500, "random_steps": 300, "pretrain_steps": 200,
        "reduce_every_steps": 1, "horizon": 1, "num_samples": 16, "plan_batch": 8,
        "eval_every": 0}
 
@@ -56,7 +60,7 @@ def test_lunar_lander_three_node_run_books_terminations(ros_env, probe, tmp_path
     trunc = np.array([bool(t["truncated"]) for t in sent])
     # the sim flags terminated exactly where the env gave its terminal reward
     np.testing.assert_array_equal(term, np.abs(reward) == TERMINAL_REWARD)
-    assert term.sum() >= 3, "too few crashes for the test to mean anything"
+    assert term[:RUN["random_steps"]].sum() >= 2, "too few crashes for the test to mean anything"
     assert trunc.sum() == 1 and trunc[-1], "only the budget's cut is a truncation"
 
     # the episode messages say the same: every one but the last crashed or landed
