@@ -197,6 +197,24 @@ def test_stage_3_keeps_the_blends_loss_only_after_a_blend(monkeypatch, learner, 
 
 
 
+@pytest.mark.parametrize("blend_horizon", [0, 4])
+def test_sac_tunes_alpha_in_stage_3_with_or_without_a_blend_before(blend_horizon):
+    """Stage 3's actor loss is SAC's, entropy term included, whether or not a blend came
+    before (which only rescales it), so alpha tunes there in both cases."""
+    cfg = small_cfg()
+    cfg.learn.learner = "sac"
+    cfg.schedule.horizon, cfg.schedule.reduce_every = 1, 1
+    cfg.schedule.blend_horizon = blend_horizon
+    agent = Agent(3, 1, LOW, HIGH, cfg, 0)
+    drive(agent, 120)                  # stage 1, one H 1 episode, then stage 3
+    assert agent.schedule.stage == 3
+    before = agent.alpha
+    drive(agent, 5, seed=1, episode_len=1000)
+    assert agent.schedule.stage == 3
+    assert agent.alpha != before
+    assert {"alpha_loss", "entropy"} <= set(agent.last_losses)
+
+
 @pytest.mark.parametrize("blend_horizon, tuned", [(0, False), (3, False), (4, True)])
 def test_sac_tunes_alpha_in_stage_2_only_while_its_entropy_term_is_in(blend_horizon, tuned):
     """Under the blend, SAC's policy loss (with its alpha log pi term) enters stage 2's actor

@@ -254,15 +254,16 @@ class Agent:
             states, labels = self._imitation_batch(batch)
             out["imitation_loss"] = sac.imitation_step(self.actor, self.opt_actor, states,
                                                        labels)
-        elif self._blend_carries_on:
-            a, log_prob = self.actor.sample(batch.obs)
-            q = self.critic.value(batch.obs, a)
-            out["actor_loss"] = normalised_step(self.actor, self.opt_actor,
-                                                (alpha * log_prob - q).mean(), q)
-            log_prob = log_prob.detach()
         else:
-            out["actor_loss"], log_prob = sac.policy_step(self.actor, self.critic,
-                                                          self.opt_actor, batch.obs, alpha)
+            if self._blend_carries_on:
+                a, log_prob = self.actor.sample(batch.obs)
+                q = self.critic.value(batch.obs, a)
+                out["actor_loss"] = normalised_step(self.actor, self.opt_actor,
+                                                    (alpha * log_prob - q).mean(), q)
+                log_prob = log_prob.detach()
+            else:
+                out["actor_loss"], log_prob = sac.policy_step(self.actor, self.critic,
+                                                              self.opt_actor, batch.obs, alpha)
             out["alpha_loss"] = sac.alpha_step(self.log_alpha, self.opt_alpha, log_prob,
                                                self.target_entropy)
             out["entropy"] = -log_prob.mean().item()
