@@ -13,6 +13,7 @@ and IQR over seeds of steps-to-threshold and of the eval return at fixed budgets
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
 
@@ -143,8 +144,10 @@ def main() -> None:
         variants = {}
         for item in filter(None, args.variants.split(";")):
             name, _, sets = item.partition(":")
+            # commas inside [...] belong to a list value (actor_hidden=[400,300])
+            pairs = filter(None, re.split(r",(?![^\[]*\])", sets))
             variants[name] = {"algo": "gtmbmf", **{k: yaml.safe_load(v) for k, v in (
-                kv.split("=", 1) for kv in filter(None, sets.split(",")))}}
+                kv.split("=", 1) for kv in pairs)}}
     elif args.ablation:
         variants = {f"gtmbmf {k}={v}": {"algo": "gtmbmf", k: v}
                     for over in ABLATIONS[args.ablation] for k, v in over.items()}
