@@ -179,7 +179,8 @@ def test_normalised_step_is_the_blend_at_weight_zero():
 @pytest.mark.parametrize("blend_horizon", [0, 4])
 def test_stage_3_keeps_the_blends_loss_only_after_a_blend(monkeypatch, learner, blend_horizon):
     """With blend_horizon on, stage 3's actor steps go through normalised_step (the blend's
-    H = 0 end); without it they are the learner's plain loss (the paper's DDPG)."""
+    H = 0 end); without it, and in stage 1 in either case, they are the learner's plain loss
+    (the paper's DDPG)."""
     from gtmbmf_ros.core import agent as agent_module
     calls = []
     real = agent_module.normalised_step
@@ -190,7 +191,10 @@ def test_stage_3_keeps_the_blends_loss_only_after_a_blend(monkeypatch, learner, 
     cfg.schedule.horizon, cfg.schedule.reduce_every = 1, 1
     cfg.schedule.blend_horizon = blend_horizon
     agent = Agent(3, 1, LOW, HIGH, cfg, 0)
-    drive(agent, 120)                  # stage 1, one H 1 episode, then stage 3
+    drive(agent, 39)                   # stage 1 (one 40-step episode), actor steps from 32
+    assert agent.schedule.stage == 1 and "actor_loss" in agent.last_losses
+    assert not calls                   # no blend has come before stage 1
+    drive(agent, 81, seed=1)           # the rest of stage 1, one H 1 episode, then stage 3
     assert agent.schedule.stage == 3 and "actor_loss" in agent.last_losses
     assert bool(calls) == bool(blend_horizon)
 
@@ -198,15 +202,17 @@ def test_stage_3_keeps_the_blends_loss_only_after_a_blend(monkeypatch, learner, 
 
 
 @pytest.mark.parametrize("blend_horizon", [0, 4])
-def test_sac_tunes_alpha_in_stage_3_with_or_without_a_blend_before(blend_horizon):
-    """Stage 3's actor loss is SAC's, entropy term included, whether or not a blend came
-    before (which only rescales it), so alpha tunes there in both cases."""
+def test_sac_tunes_alpha_in_stages_1_and_3_with_or_without_a_blend(blend_horizon):
+    """Stages 1 and 3 have SAC's actor loss, entropy term included, whether or not a blend
+    is configured (after one it is only rescaled), so alpha tunes there in both cases."""
     cfg = small_cfg()
     cfg.learn.learner = "sac"
     cfg.schedule.horizon, cfg.schedule.reduce_every = 1, 1
     cfg.schedule.blend_horizon = blend_horizon
     agent = Agent(3, 1, LOW, HIGH, cfg, 0)
-    drive(agent, 120)                  # stage 1, one H 1 episode, then stage 3
+    drive(agent, 39)                   # stage 1 tunes alpha as SAC alone does
+    assert agent.schedule.stage == 1 and agent.alpha < 1.0 and "alpha_loss" in agent.last_losses
+    drive(agent, 81, seed=1)           # the rest of stage 1, one H 1 episode, then stage 3
     assert agent.schedule.stage == 3
     before = agent.alpha
     drive(agent, 5, seed=1, episode_len=1000)

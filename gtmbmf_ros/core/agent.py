@@ -16,7 +16,7 @@ import torch
 
 from . import ddpg, sac
 from .blend import blend_weight, blended_step, normalised_step, q_filter
-from .algos import IMITATION, algorithm, learner_problem
+from .algos import IMITATION, PRETRAIN, algorithm, learner_problem
 from .config import Config, spec_by_name
 from .device import resolve_device
 from .model_learning import model_step, refresh_normalizers
@@ -287,9 +287,10 @@ class Agent:
     @property
     def _blend_carries_on(self) -> bool:
         """Stage 3 keeps the blend's H = 0 loss (core/blend.py): a method that imitates, with
-        ``blend_horizon`` on."""
+        ``blend_horizon`` on, once imitation is over. Stage 1 is the learner's plain loss: no
+        blend has come before it."""
         return (bool(self.cfg.schedule.blend_horizon) and IMITATION in self.algorithm.stages
-                and not self.algorithm.acts_with_planner)
+                and not self.algorithm.acts_with_planner and self.schedule.stage != PRETRAIN)
 
     @property
     def _shaped_imitation(self) -> bool:
