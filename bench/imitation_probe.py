@@ -45,6 +45,7 @@ from gtmbmf_ros.core import ddpg  # noqa: E402
 from gtmbmf_ros.core.agent import Agent  # noqa: E402
 from gtmbmf_ros.core.checkpoint import load_checkpoint  # noqa: E402
 from gtmbmf_ros.core.config import from_dict  # noqa: E402
+from gtmbmf_ros.core.networks import SoftStateValue  # noqa: E402
 from gtmbmf_ros.core.planner import PlannerSettings, plan  # noqa: E402
 from gtmbmf_ros.core.schedule import FINETUNE, IMITATION  # noqa: E402
 from gtmbmf_ros.core.trainer import env_spaces  # noqa: E402
@@ -91,6 +92,16 @@ def q_true(actor, th: torch.Tensor, thd: torch.Tensor, first: torch.Tensor) -> t
     return ret
 
 
+def planner_labels(agent: Agent, states: torch.Tensor, horizon: int, seed: int) -> torch.Tensor:
+    """The first actions the agent's own planner picks at ``horizon`` (Agent.plan's settings
+    and terminal value: SAC's soft V for a SAC learner), drawn from a generator seeded
+    ``seed``."""
+    st = PlannerSettings.from_config(agent.cfg, horizon, agent.low, agent.high)
+    value = SoftStateValue(agent.actor, agent.critic_t, agent.alpha) if agent.sac else None
+    return plan(states, st, agent.model, agent.actor, agent.actor_t, agent.critic_t,
+                torch.Generator().manual_seed(seed), value=value).action
+
+
 def labels(path: str, horizons: list[int], n: int = 256, reps: int = 4) -> None:
     agent = load_agent(path)
     gen = torch.Generator().manual_seed(0)
@@ -123,10 +134,8 @@ def labels(path: str, horizons: list[int], n: int = 256, reps: int = 4) -> None:
     row("critic argmax over the grid", adv_critic, critic_best)
     row("mu + 0.1 sign(dQ/da) (DPG's direction)", adv_slope, (mu + 0.1 * slope.sign()))
     for horizon in horizons:
-        st = PlannerSettings.from_config(agent.cfg, horizon, agent.low, agent.high)
         with torch.no_grad():
-            labs = torch.stack([plan(s, st, agent.model, agent.actor, agent.actor_t,
-                                     agent.critic_t, torch.Generator().manual_seed(r)).action[:, 0]
+            labs = torch.stack([planner_labels(agent, s, horizon, r)[:, 0]
                                 for r in range(reps)])
             adv = torch.cat([q_true(agent.actor, th, thd, lab) - q_mu for lab in labs])
         row(f"planner label, H {horizon}", adv, labs[0], f"{float(labs.std(0).mean()):.2f}")

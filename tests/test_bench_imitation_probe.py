@@ -24,3 +24,30 @@ def test_closed_form_dynamics_are_the_envs():
                                      torch.tensor([u], dtype=torch.float32))
         np.testing.assert_allclose(observe(t_th, t_thd)[0].numpy(), obs, atol=1e-5)
         assert abs(float(t_r[0]) - reward) < 1e-4
+
+
+def test_the_probes_labels_are_the_agents_own(tmp_path):
+    """The probe judges the labels the agent would imitate: its planner call must be
+    Agent.plan's (settings and terminal value: SAC's soft V of its Gaussian actor, at the fast
+    precision too), for both learners."""
+    from gtmbmf_ros.core.agent import Agent
+    from gtmbmf_ros.core.config import load_config
+    from gtmbmf_ros.core.trainer import env_spaces
+    from gtmbmf_ros.core.schedule import IMITATION
+    from imitation_probe import planner_labels
+
+    for learner in ("ddpg", "sac"):
+        for precision in ("exact", "fast"):
+            cfg = load_config(None, {"learner": learner, "plan_precision": precision,
+                                     "num_samples": 16, "actor_hidden": [8],
+                                     "critic_hidden": [8], "model_hidden": [8]})
+            env = make_env(cfg.trainer.env_id, seed=0)
+            agent = Agent(*env_spaces(env), cfg, seed=0, device="cpu")
+            states = torch.randn(6, 3)
+            for horizon in (3, 1):
+                agent.schedule.apply(stage=IMITATION, horizon=horizon)
+                agent.gen = torch.Generator().manual_seed(5)
+                with torch.no_grad():
+                    want = agent.plan(states).action
+                    got = planner_labels(agent, states, horizon, 5)
+                torch.testing.assert_close(got, want, msg=f"{learner} {precision} H {horizon}")
