@@ -4,6 +4,7 @@ pendulum, and what happens to a policy that keeps imitating them at low H?
     .venv/bin/python bench/imitation_probe.py labels CKPT [CKPT ...] [--horizons 10,5,3,2,1]
     .venv/bin/python bench/imitation_probe.py continue CKPT --steps 400 \
         --variants base,stage3,plan_every1,trust0.1,dpg [--repeats 3]
+    .venv/bin/python bench/imitation_probe.py starts CKPT [CKPT ...] [--episodes 10]
 
 The pendulum's dynamics are known in closed form (gymnasium's Pendulum-v1, which
 ``MujocoPendulum`` reproduces to float rounding), so both modes judge with the true
@@ -26,6 +27,11 @@ dynamics, batched, instead of the learned model:
   clamped to mu(s) +- D x the half action range), ``dpg`` (stage 2 continues, the actor
   ascends Q instead of imitating), ``FIELD=VALUE`` (a live config change, e.g.
   ``actor_lr=0.0001``).
+* ``starts``: the run's own evaluation episodes (the env, reset seeds and deterministic actor
+  of the trainer's eval blocks), one row per start: the start angle and velocity, the
+  return, the full turns the pendulum made and its mean |angle| over the last 50 steps. An
+  eval mean that falls while most starts stay near -120 is a few starts failing; turns >= 1
+  with a large final |angle| is the actor pumping the pendulum round instead of holding it.
 
 Nothing is timed; the output depends only on the checkpoint and the seeds.
 """
@@ -34,6 +40,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -45,6 +52,7 @@ from gtmbmf_ros.core import ddpg  # noqa: E402
 from gtmbmf_ros.core.agent import Agent  # noqa: E402
 from gtmbmf_ros.core.checkpoint import load_checkpoint  # noqa: E402
 from gtmbmf_ros.core.config import from_dict  # noqa: E402
+from gtmbmf_ros.core.episodes import EVAL_SEED_OFFSET  # noqa: E402
 from gtmbmf_ros.core.networks import SoftStateValue  # noqa: E402
 from gtmbmf_ros.core.planner import PlannerSettings, plan  # noqa: E402
 from gtmbmf_ros.core.schedule import FINETUNE, IMITATION  # noqa: E402
@@ -212,13 +220,65 @@ def continue_run(path: str, steps: int, variant: str, env_seed: int, starts: int
     print(f"| {variant} | {env_seed} | " + " | ".join(cells) + " |", flush=True)
 
 
+@dataclass
+class StartRow:
+    reset_seed: int
+    theta0: float
+    omega0: float
+    ret: float
+    turns: float        # net full rotations over the episode
+    end_angle: float    # mean |angle| (rad, 0 = upright) over the last 50 steps
+
+
+def net_turns(angles: list[float]) -> float:
+    """Net rotations of a pendulum sampled at ``angles`` (wrapped to [-pi, pi], one sample per
+    step: it turns less than half a circle between samples)."""
+    wrapped = torch.tensor(angles, dtype=torch.float64)
+    steps = torch.remainder(wrapped.diff() + math.pi, 2 * math.pi) - math.pi
+    return float(steps.sum()) / (2 * math.pi)
+
+
+def eval_starts(agent: Agent, episodes: int) -> list[StartRow]:
+    """The agent's eval episodes as the trainer runs them (``Trainer.run_episode`` with
+    ``explore=False`` on an env reset with ``seed + EVAL_SEED_OFFSET + i``)."""
+    tc = agent.cfg.trainer
+    env = make_env(tc.env_id, seed=tc.seed + EVAL_SEED_OFFSET)
+    rows = []
+    for i in range(episodes):
+        seed = tc.seed + EVAL_SEED_OFFSET + i
+        obs, _ = env.reset(seed=seed)
+        agent.start_episode()
+        angles, omega0, ret, done = [math.atan2(obs[1], obs[0])], float(obs[2]), 0.0, False
+        while not done:
+            obs, r, term, trunc, _ = env.step(agent.act(obs, explore=False))
+            ret += float(r)
+            angles.append(math.atan2(obs[1], obs[0]))
+            done = term or trunc
+        rows.append(StartRow(seed, angles[0], omega0, ret, net_turns(angles),
+                             sum(abs(a) for a in angles[-50:]) / len(angles[-50:])))
+    return rows
+
+
+def starts(path: str, episodes: int) -> None:
+    agent = load_agent(path)
+    rows = eval_starts(agent, episodes)
+    print(f"\n{path}: {agent.env_steps} env steps, stage {agent.schedule.stage}, H "
+          f"{agent.schedule.horizon}; eval mean {sum(r.ret for r in rows) / len(rows):.1f}")
+    print("| reset seed | angle0 | omega0 | return | turns | mean abs angle, last 50 |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r.reset_seed} | {r.theta0:+.2f} | {r.omega0:+.2f} | {r.ret:.1f} | "
+              f"{r.turns:+.1f} | {r.end_angle:.2f} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("mode", choices=("labels", "continue"))
+    ap.add_argument("mode", choices=("labels", "continue", "starts"))
     ap.add_argument("checkpoints", nargs="+")
     ap.add_argument("--horizons", default="10,5,3,2,1")
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--variants", default="base,stage3")
+    ap.add_argument("--episodes", type=int, default=10, help="starts: eval episodes shown")
     ap.add_argument("--repeats", type=int, default=1,
                     help="continue each variant this many times, with the training env reset "
                          "from different seeds (one window is one draw of a chaotic process)")
@@ -227,6 +287,9 @@ def main() -> None:
     for path in args.checkpoints:
         if args.mode == "labels":
             labels(path, [int(h) for h in args.horizons.split(",")])
+            continue
+        if args.mode == "starts":
+            starts(path, args.episodes)
             continue
         agent = load_agent(path)
         print(f"\n{path}: {agent.env_steps} env steps, stage {agent.schedule.stage}, H "

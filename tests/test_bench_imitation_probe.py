@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from gtmbmf_ros.envs import make_env
@@ -51,3 +52,41 @@ def test_the_probes_labels_are_the_agents_own(tmp_path):
                     want = agent.plan(states).action
                     got = planner_labels(agent, states, horizon, 5)
                 torch.testing.assert_close(got, want, msg=f"{learner} {precision} H {horizon}")
+
+
+def test_starts_mode_replays_the_runs_own_eval_episodes(tmp_path):
+    """``starts`` must show the episodes behind the run's eval mean, one per start: same
+    resets, same deterministic actor, same returns as the trainer's last evaluation."""
+    from gtmbmf_ros.core.config import load_config
+    from gtmbmf_ros.core.episodes import EVAL_SEED_OFFSET
+    from gtmbmf_ros.core.results import read_csv
+    from gtmbmf_ros.core.trainer import Trainer
+    from imitation_probe import eval_starts, load_agent
+
+    seed = 3
+    over = {"total_steps": 400, "eval_every": 2, "eval_episodes": 3, "random_steps": 100,
+            "learning_starts": 64, "pretrain_episodes": 1, "horizon": 2, "num_samples": 8,
+            "updates_per_step": 1, "seed": seed}
+    Trainer(load_config("config/pendulum.yaml", over), tmp_path, quiet=True).train()
+    last = read_csv(tmp_path / "evals.csv")[-1]
+    rows = eval_starts(load_agent(str(tmp_path / "checkpoint.pt")), 3)
+    assert [r.reset_seed for r in rows] == [seed + EVAL_SEED_OFFSET + i for i in range(3)]
+    assert np.mean([r.ret for r in rows]) == pytest.approx(float(last["eval_return"]), abs=1e-6)
+    env = make_env("gtmbmf/MujocoPendulum-v0", seed=0)
+    for r in rows:
+        obs, _ = env.reset(seed=r.reset_seed)
+        assert r.theta0 == pytest.approx(float(np.arctan2(obs[1], obs[0])))
+        assert 0.0 <= r.end_angle <= np.pi
+
+
+def test_net_turns_counts_rotations_through_the_wrap():
+    from imitation_probe import net_turns
+
+    def wrap(a):
+        return float(np.angle(np.exp(1j * a)))
+
+    round_twice = [wrap(a) for a in np.linspace(0.3, 0.3 + 4 * np.pi, 200)]
+    assert net_turns(round_twice) == pytest.approx(2.0)
+    assert net_turns(round_twice[::-1]) == pytest.approx(-2.0)
+    swing = [wrap(3.0 * np.sin(t)) for t in np.linspace(0, 6 * np.pi, 300)]   # through the bottom and back
+    assert net_turns(swing) == pytest.approx(0.0, abs=1e-9)
