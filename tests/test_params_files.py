@@ -302,3 +302,18 @@ def test_trainer_cli_exits_2_on_a_bad_config(tmp_path, argv, reason):
     assert reason in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert not out.exists()
+
+
+def test_pendulum_sac_is_the_measured_variant():
+    """config/pendulum_sac.yaml is the run docs/results.md measured for item 6: the pendulum
+    file with the bench's five overrides (paper_bench --variants "sacfastpe4m4b15:..."),
+    nothing else but its out_dir. A change to either file must show up here."""
+    over = {"learner": "sac", "plan_precision": "fast", "plan_every": 4, "label_memory": 4,
+            "blend_horizon": 15}
+    want = load_config(ROOT / "config" / "pendulum.yaml", over).flat()
+    got = load_config(ROOT / "config" / "pendulum_sac.yaml").flat()
+    assert got.pop("out_dir") == "runs/pendulum_sac"
+    want.pop("out_dir")
+    assert got == want
+    assert effective_nodes(ROOT / "config" / "pendulum_sac.yaml") == \
+        effective_nodes(ROOT / "config" / "pendulum.yaml")
