@@ -268,3 +268,32 @@ def test_planner_terminal_value_uses_the_smaller_twin_head():
     diff = (score_sequences(s, seqs, model, 0.9, StateValue(actor, critic))
             - score_sequences(s, seqs, model, 0.9, None))
     assert (diff < -0.81 * 900).all()               # gamma^H x (about -1000)
+
+
+def test_critic_layer_norm_reaches_the_critic_and_its_target_and_round_trips(tmp_path):
+    """Off (the default) the critic is the same modules as before the knob, so a seed gives
+    the same run; on, every hidden layer of both heads and of the target is normalised, and
+    the run is seeded and resumable like any other."""
+    def agent(layer_norm, seed=0):
+        cfg = small_cfg(twin_critic=True)
+        cfg.model.critic_layer_norm = layer_norm
+        torch.manual_seed(seed)
+        return Agent(3, 1, np.array([-1.0], np.float32), np.array([1.0], np.float32), cfg, seed)
+
+    def norms(net):
+        return sum(isinstance(m, torch.nn.LayerNorm) for m in net.modules())
+
+    plain, normed = agent(False), agent(True)
+    assert norms(plain.critic) == norms(plain.critic_t) == 0
+    assert [type(m) for m in plain.critic.net] == [torch.nn.Linear, torch.nn.ReLU] * 2 + \
+        [torch.nn.Linear]
+    assert norms(normed.critic) == norms(normed.critic_t) == 4    # 2 hidden layers x 2 heads
+    assert norms(normed.actor) == 0
+    x1, x2 = drive(normed, 150), drive(agent(True), 150)
+    assert np.array_equal(np.array(x1), np.array(x2)) and normed.schedule.stage >= 2
+    save_checkpoint(tmp_path / "c.pt", {"agent": normed.state_dict()})
+    back = agent(True, seed=5)
+    back.load_state_dict(load_checkpoint(tmp_path / "c.pt")["agent"])
+    s, a = torch.randn(10, 3), torch.ones(10, 1)
+    assert torch.equal(back.critic.value(s, a), normed.critic.value(s, a))
+    assert not torch.equal(agent(False).critic.value(s, a), normed.critic.value(s, a))

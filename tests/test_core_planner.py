@@ -403,3 +403,43 @@ def test_plan_precision_bf16_scores_are_close_to_exact(nets):
                critic, torch.Generator().manual_seed(0))
     best = out.scores.argmax(1)
     assert torch.equal(out.action, out.sequences[torch.arange(6), best, 0])
+
+
+def _layer_norm_critic(twin: bool) -> Critic:
+    critic = Critic(OBS, ACT, [16, 8], twin=twin, layer_norm=True)
+    with torch.no_grad():       # an affine that is not the identity, as after training
+        for m in critic.modules():
+            if isinstance(m, torch.nn.LayerNorm):
+                m.weight.uniform_(0.5, 1.5)
+                m.bias.uniform_(-0.3, 0.3)
+    return critic
+
+
+@pytest.mark.parametrize("twin", [False, True])
+def test_feature_major_value_with_layer_norm_is_the_same_function(twin):
+    torch.manual_seed(0)
+    actor, critic = Actor(OBS, ACT, [16, 8], LOW, HIGH), _layer_norm_critic(twin)
+    s = torch.randn(50, OBS) * 3
+    v = StateValue(actor, critic)
+    with torch.no_grad():
+        ref = v(s)
+        assert torch.allclose(v.feature_major()(s.t().contiguous()), ref, rtol=1e-5, atol=1e-6)
+        got = v.feature_major(torch.bfloat16)(s.t().contiguous())
+    assert torch.allclose(got, ref, rtol=2e-2, atol=2e-2) and not torch.equal(got, ref)
+    # without its LayerNorms the same weights are another function: the norm did run
+    plain = Critic(OBS, ACT, [16, 8], twin=twin)
+    plain.load_state_dict({k.replace("net.3.", "net.2.").replace("net2.3.", "net2.2.")
+                           .replace("net.6.", "net.4.").replace("net2.6.", "net2.4."): w
+                           for k, w in critic.state_dict().items()
+                           if not any(f".{i}." in k for i in (1, 4))})
+    with torch.no_grad():
+        assert not torch.allclose(StateValue(actor, plain)(s), ref, atol=1e-3)
+
+
+def test_feature_major_mlp_refuses_layers_it_does_not_compute():
+    from gtmbmf_ros.core.networks import FeatureMajorMLP
+    for net in (torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Tanh(), torch.nn.Linear(4, 1)),
+                torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.LayerNorm(4),
+                                    torch.nn.Linear(4, 1))):
+        with pytest.raises(TypeError, match="expects Linear"):
+            FeatureMajorMLP(net)

@@ -116,7 +116,9 @@ def test_a_mismatched_checkpoint_is_refused_by_the_trainer_cli_with_one_line(tmp
     ck = out / "checkpoint.pt"
     blob = ck.read_bytes()
     for sets, why in [(["algo=ddpg"], "written for algo 'gtmbmf', this run has 'ddpg'"),
-                      (["critic_hidden=[16]"], "written for critic_hidden [32, 32]")]:
+                      (["critic_hidden=[16]"], "written for critic_hidden [32, 32]"),
+                      (["critic_layer_norm=true"],
+                       "written for critic_layer_norm False, this run has True")]:
         sets = [a for k, v in TINY.items() for a in ("--set", f"{k}={v}")] + \
             [a for x in sets for a in ("--set", x)]
         r = subprocess.run([sys.executable, "-m", "gtmbmf_ros.core.trainer", "--quiet",

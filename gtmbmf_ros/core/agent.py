@@ -57,8 +57,8 @@ class Agent:
         actor_cls = GaussianActor if self.sac else Actor
         self.actor = actor_cls(obs_dim, act_dim, m.actor_hidden, self.low,
                                self.high).to(self.device)
-        self.critic = Critic(obs_dim, act_dim, m.critic_hidden,
-                             lc.twin_critic or self.sac).to(self.device)
+        self.critic = Critic(obs_dim, act_dim, m.critic_hidden, lc.twin_critic or self.sac,
+                             m.critic_layer_norm).to(self.device)
         # SAC has no target actor: where DDPG uses mu' (the planner's policy sequence), SAC
         # uses the online pi's mean; the name stays so both share one code path
         self.actor_t = self.actor if self.sac else copy.deepcopy(self.actor).requires_grad_(False)

@@ -57,6 +57,10 @@ class ModelConfig:
 
     actor_hidden: list = knob([256, 256], "Actor mu hidden layer widths.", read_only=True)
     critic_hidden: list = knob([256, 256], "Critic Q hidden layer widths.", read_only=True)
+    critic_layer_norm: bool = knob(False, "Beyond the paper: LayerNorm on each of the critic's "
+                                   "hidden layers, before the ReLU (as TD-MPC2's and RLPD's "
+                                   "critics), which bounds the features Q is read from.",
+                                   read_only=True)
     model_hidden: list = knob([128], "Dynamics/reward/termination hidden widths "
                               "(paper: one layer of 128).", read_only=True)
     termination_head: bool = knob(False, "Learn P(terminated | s, a); the planner and MVE stop "

@@ -10,10 +10,13 @@ import torch
 from torch import nn
 
 
-def mlp(inp: int, out: int, hidden: list[int], act: type[nn.Module] = nn.ReLU) -> nn.Sequential:
+def mlp(inp: int, out: int, hidden: list[int], act: type[nn.Module] = nn.ReLU,
+        layer_norm: bool = False) -> nn.Sequential:
+    """Linear, [LayerNorm,] act, ..., Linear: ``layer_norm`` normalises each hidden layer's
+    pre-activations over its units (TD-MPC2's and RLPD's critics)."""
     layers: list[nn.Module] = []
     for width in hidden:
-        layers += [nn.Linear(inp, width), act()]
+        layers += [nn.Linear(inp, width), *([nn.LayerNorm(width)] if layer_norm else []), act()]
         inp = width
     layers.append(nn.Linear(inp, out))
     return nn.Sequential(*layers)
@@ -102,10 +105,11 @@ class Critic(nn.Module):
     over-estimating head cannot inflate them); ``heads`` gives every head for the loss.
     """
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], twin: bool = False) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], twin: bool = False,
+                 layer_norm: bool = False) -> None:
         super().__init__()
-        self.net = mlp(obs_dim + act_dim, 1, hidden)
-        self.net2 = mlp(obs_dim + act_dim, 1, hidden) if twin else None
+        self.net = mlp(obs_dim + act_dim, 1, hidden, layer_norm=layer_norm)
+        self.net2 = mlp(obs_dim + act_dim, 1, hidden, layer_norm=layer_norm) if twin else None
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, act], -1)).squeeze(-1)
@@ -342,25 +346,39 @@ class FeatureMajorStep:
 
 
 class FeatureMajorMLP:
-    """An ``mlp`` (Linear, ReLU, ..., Linear) on feature-major inputs [in, N] -> [out, N].
+    """An ``mlp`` (Linear, [LayerNorm,] ReLU, ..., Linear) on feature-major inputs [in, N] ->
+    [out, N].
 
     W [out, in] @ X [in, N] keeps N contiguous, which the thin first and last layers of the
     actor and critic run fastest with; hidden layers write into buffers reused across calls
-    of the same width and activate in place. Inference only.
+    of the same width and activate in place. A LayerNorm normalises over the units, dim 0
+    here. Inference only.
 
     ``hidden_dtype`` (e.g. torch.bfloat16): the hidden-to-hidden layers, almost all of the
     FLOPs of a wide MLP with few inputs and outputs, run in that dtype (bfloat16 matmuls use
     AMX / AVX512-BF16 units or tensor cores, several times float32's rate there); the thin
     first and last layers stay in the input's dtype, so the output keeps its resolution and
     only the hidden activations are rounded (to about 3 significant digits for bfloat16).
+    A LayerNorm's mean and variance are taken in float32 whatever the layer's dtype (a sum
+    of 256 bfloat16 terms would lose the small differences it normalises by).
     """
 
     def __init__(self, net: nn.Sequential, hidden_dtype: torch.dtype | None = None) -> None:
+        self.layers: list[tuple[torch.Tensor, torch.Tensor]] = []
+        self.norms: list[nn.LayerNorm | None] = []
         mods = list(net)
-        if not all(isinstance(m, nn.Linear) for m in mods[::2]) or \
-                not all(isinstance(m, nn.ReLU) for m in mods[1::2]):
-            raise TypeError("FeatureMajorMLP expects Linear, ReLU, ..., Linear")
-        self.layers = [(m.weight, m.bias.unsqueeze(1)) for m in mods[::2]]
+        while mods:
+            linear = mods.pop(0)
+            if not isinstance(linear, nn.Linear):
+                raise TypeError("FeatureMajorMLP expects Linear, [LayerNorm,] ReLU, ..., Linear")
+            self.layers.append((linear.weight, linear.bias.unsqueeze(1)))
+            if not mods:
+                break
+            norm = mods.pop(0) if isinstance(mods[0], nn.LayerNorm) else None
+            if not mods or not isinstance(mods.pop(0), nn.ReLU):
+                raise TypeError("FeatureMajorMLP expects Linear, [LayerNorm,] ReLU, ..., Linear")
+            self.norms.append(None if norm is None else
+                              (norm.weight.unsqueeze(1), norm.bias.unsqueeze(1), norm.eps))
         if hidden_dtype is not None:
             self.layers[1:-1] = [(w.to(hidden_dtype), b.to(hidden_dtype))
                                  for w, b in self.layers[1:-1]]
@@ -375,9 +393,21 @@ class FeatureMajorMLP:
                     or buf.dtype != x.dtype:
                 buf = self.buffers[i] = torch.empty(w.shape[0], x.shape[1], dtype=x.dtype,
                                                     device=x.device)
-            x = torch.addmm(b, w, x, out=buf).relu_()
+            x = torch.addmm(b, w, x, out=buf)
+            if self.norms[i] is not None:
+                x = _layer_norm_dim0(x, *self.norms[i])
+            x = x.relu_()
         w, b = self.layers[-1]
         return torch.addmm(b, w, x.to(out_dtype))
+
+
+def _layer_norm_dim0(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor,
+                     eps: float) -> torch.Tensor:
+    """LayerNorm over dim 0 of a feature-major [units, N] block, written back into x."""
+    h = x.float()
+    var, mean = torch.var_mean(h, 0, correction=0, keepdim=True)
+    h = (h - mean).mul_(torch.rsqrt(var + eps)).mul_(weight).add_(bias)
+    return x.copy_(h)
 
 
 class FeatureMajorValue:

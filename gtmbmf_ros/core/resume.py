@@ -13,10 +13,10 @@ from .run_dir import SessionError
 
 # the network shapes a checkpoint must share with the run that resumes it (learner: the
 # actor's head, SAC's entropy coefficient and its twin critic)
-SHAPE_FIELDS = ("learner", "actor_hidden", "critic_hidden", "model_hidden", "termination_head",
-                "twin_critic")
+SHAPE_FIELDS = ("learner", "actor_hidden", "critic_hidden", "critic_layer_norm", "model_hidden",
+                "termination_head", "twin_critic")
 # what a field meant in checkpoints written before it existed
-BEFORE_FIELD = {"learner": "ddpg"}
+BEFORE_FIELD = {"learner": "ddpg", "critic_layer_norm": False}
 
 
 def check_compatible(payload: dict, path: Path, cfg: Config, spaces) -> None:
