@@ -353,15 +353,20 @@ def main() -> None:
     if args.rounds == 0:          # only the extras (--labels, --compile, --profile)
         return
     variants = parse_variants(args.variants) if args.variants else VARIANTS
-    # a variant on another learner (learner=sac) starts from its own learner's stage 1
-    states = {base.learn.learner: state}
+    # a variant with other networks (learner=sac, critic_layer_norm=true) cannot load the
+    # shipped config's weights: it starts from a stage 1 of its own, with the same seed
+    def networks(cfg):
+        return cfg.learn.learner, cfg.model.critic_layer_norm
+
+    states = {networks(base): state}
     runs = []
     for name, over in variants.items():
         cfg = load_config(CONFIG, over)
-        if cfg.learn.learner not in states:
-            states[cfg.learn.learner] = pretrained_state(
-                load_config(CONFIG, {**TODAY, "seed": 0, "learner": cfg.learn.learner}))
-        runs.append(Run(name, cfg, states[cfg.learn.learner],
+        if networks(cfg) not in states:
+            states[networks(cfg)] = pretrained_state(load_config(
+                CONFIG, {**TODAY, "seed": 0, "learner": cfg.learn.learner,
+                         "critic_layer_norm": cfg.model.critic_layer_norm}))
+        runs.append(Run(name, cfg, states[networks(cfg)],
                         old if name == BASELINE else None))
     peaks, peaks_bf16 = [], []
     for r in range(args.rounds):
