@@ -3,12 +3,13 @@
     nice -n 19 .venv/bin/python bench/planner_quality.py [--run runs/bench_planner_agent]
         [--train-steps 800] [--horizons 10,5,2] [--k 128] [--ref-k 16384] [--states 32]
         [--reps 2] [--planners random,cem:4,cem:8,mppi:2,mppi:4,mppi:8,mppi:4:0.25]
+        [--config config/pendulum.yaml]
 
-On a trained pendulum agent (``--run``'s checkpoint.pt; trained here first with the shipped
-config for ``--train-steps`` env steps if there is none) and ``--states`` start states drawn
-from its replay buffer (what imitation labels), every planner labels the states with the same
-K scored sequences per state (``cem:4``: 4 rounds of K/4; ``cem:4:0.25``: elite fraction
-0.25 instead of the config's), under the shipped config's
+On a trained agent (``--run``'s checkpoint.pt; trained here first with ``--config``, the
+shipped pendulum config unless named, for ``--train-steps`` env steps if there is none) and
+``--states`` start states drawn from its replay buffer (what imitation labels), every planner
+labels the states with the same K scored sequences per state (``cem:4``: 4 rounds of K/4;
+``cem:4:0.25``: elite fraction 0.25 instead of the config's), under that config's
 sampling and score (sum gamma^t r_hat + gamma^H Q'(s_H, mu'(s_H))). The yardstick is the
 best of a very large random-shooting search (``--ref-k`` sequences per state, the shipped
 sampling) of the same score. Two gaps to it, in score units (mean over states and reps,
@@ -53,12 +54,12 @@ from gtmbmf_ros.envs import make_env  # noqa: E402
 CONFIG = ROOT / "config" / "pendulum.yaml"
 
 
-def trained_agent(run: Path, train_steps: int) -> Agent:
+def trained_agent(run: Path, train_steps: int, config: Path = CONFIG) -> Agent:
     ckpt = run / "checkpoint.pt"
     if not ckpt.exists():
-        print(f"training {run} ({train_steps} env steps, shipped pendulum config)", flush=True)
+        print(f"training {run} ({train_steps} env steps, {config})", flush=True)
         subprocess.run([sys.executable, "-m", "gtmbmf_ros.core.trainer", "--quiet",
-                        "--config", str(CONFIG), "--out", str(run),
+                        "--config", str(config), "--out", str(run),
                         "--set", f"total_steps={train_steps}", "--set", "eval_every=0"],
                        check=True, cwd=ROOT)
     payload = load_checkpoint(ckpt)
@@ -93,9 +94,11 @@ def main() -> None:
     ap.add_argument("--planners", default="random,cem:4,cem:8,mppi:2,mppi:4,mppi:8,mppi:4:0.25")
     ap.add_argument("--act-episodes", type=int, default=0)
     ap.add_argument("--act-planners", default="random,cem:4,mppi:4,mppi:8")
+    ap.add_argument("--config", default=str(CONFIG),
+                    help="the config a missing --run is trained with")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    agent = trained_agent(Path(args.run), args.train_steps)
+    agent = trained_agent(Path(args.run), args.train_steps, Path(args.config))
     pc = agent.cfg.planner
     print(f"agent: {args.run}, {agent.env_steps} env steps; K {args.k}, reference K "
           f"{args.ref_k}, {args.states} buffer states x {args.reps} reps; sampling "
