@@ -22,7 +22,7 @@ smaller is better, below 0: better than the large search):
 
 ``--act-episodes N`` also acts with each planner (as ``algo: mpc`` does: one planner call
 per env step, cem/mppi both warm-started from the previous step's shifted plan and cold) for N
-seeded pendulum episodes at the agent's live H and K, and prints the
+seeded episodes at the agent's live H (or ``--act-horizon``) and K, and prints the
 returns: the model and value's quality as a controller, not a training run.
 
 ``vs RS`` is the share of (state, rep) pairs whose action gap is below / above random
@@ -94,6 +94,9 @@ def main() -> None:
     ap.add_argument("--planners", default="random,cem:4,cem:8,mppi:2,mppi:4,mppi:8,mppi:4:0.25")
     ap.add_argument("--act-episodes", type=int, default=0)
     ap.add_argument("--act-planners", default="random,cem:4,mppi:4,mppi:8")
+    ap.add_argument("--act-horizon", type=int, default=None,
+                    help="H to act at (default: the agent's own; an agent past imitation "
+                         "is at H 0, which acts with mu)")
     ap.add_argument("--config", default=str(CONFIG),
                     help="the config a missing --run is trained with")
     args = ap.parse_args()
@@ -161,6 +164,8 @@ def main() -> None:
               f"{r[5]:.3f} ± {r[6]:.3f} | {r[7] or '-'} |")
     if args.act_episodes:
         acting = [parse_planner(p, pc.plan_elite_frac) for p in args.act_planners.split(",")]
+        if args.act_horizon is not None:
+            agent.schedule.state.horizon = args.act_horizon
         act_with_planner(agent, acting, args.k, args.act_episodes)
 
 

@@ -7,7 +7,7 @@ import torch
 from gtmbmf_ros.core.agent import Agent
 from gtmbmf_ros.core.config import Config, spec_by_name
 from gtmbmf_ros.core.networks import Actor, Critic
-from gtmbmf_ros.core.planner import PlannerSettings, plan, refit, shift_plan
+from gtmbmf_ros.core.planner import PlannerSettings, plan, policy_sequence, refit, shift_plan
 from gtmbmf_ros.core.spec import ConfigError
 
 OBS, ACT, H = 3, 2, 4
@@ -25,6 +25,10 @@ class QuadraticModel:
     @staticmethod
     def target(s: torch.Tensor) -> torch.Tensor:
         return torch.stack([1.5 * torch.tanh(s[:, 0]), 0.7 * torch.tanh(s[:, 1])], 1)
+
+    @staticmethod
+    def next_obs(s, a):
+        return s
 
     def rollout_step(self):
         def step(s, a):
@@ -133,17 +137,25 @@ def test_shift_plan_drops_the_executed_action_and_repeats_the_last():
     assert shift_plan(mean[:, :1], 3) is None and shift_plan(mean, 0) is None
 
 
-def test_warm_start_draws_the_first_round_around_the_shifted_plan(toy):
+def test_warm_start_draws_half_the_first_round_around_the_shifted_plan(toy):
     actor, critic, s = toy
-    st = settings("mppi", 64, iterations=2, keep_samples=True, std=0.1)
+    st = settings("mppi", 64, iterations=2, keep_samples=True, std=0.1, sampling="mixed")
     warm = torch.zeros(3, H, ACT) + torch.tensor([0.5, -0.25])
-    out = plan(s[:3], st, QuadraticModel(), actor, actor, critic,
-               torch.Generator().manual_seed(0), warm)
-    first = out.sequences[:, :32]
-    assert torch.equal(first[:, 0], warm)                        # the plan itself, re-scored
-    # the rest within a few std (0.1 x half range: 0.2 and 0.1) of it
-    spread = (first - warm.unsqueeze(1)).abs().amax((0, 1, 2))
+    model = QuadraticModel()
+    out = plan(s[:3], st, model, actor, actor, critic, torch.Generator().manual_seed(0), warm)
+    near, cold = out.sequences[:, :16], out.sequences[:, 16:32]
+    assert torch.equal(near[:, 0], warm)                         # the plan itself, re-scored
+    # the rest of its half within a few std (0.1 x half range: 0.2 and 0.1) of it
+    spread = (near - warm.unsqueeze(1)).abs().amax((0, 1, 2))
     assert spread[0] < 0.2 * 5 and spread[1] < 0.1 * 5
+    # the other half as a cold round draws it: mu's own model rollout first (mixed sampling),
+    # then its perturbations and uniform draws far from the warm plan
+    assert torch.allclose(cold[:, 0], policy_sequence(s[:3], H, model, actor)[:, 0])
+    assert (cold - warm.unsqueeze(1)).abs().amax() > 1.0
+    # with only one sequence in the round, it is the warm plan
+    one = plan(s[:3], settings("cem", 2, iterations=2, keep_samples=True), QuadraticModel(),
+               actor, actor, critic, torch.Generator().manual_seed(0), warm)
+    assert torch.equal(one.sequences[:, 0], warm)
     with pytest.raises(ValueError, match="warm start plan of shape"):
         plan(s[:3], st, QuadraticModel(), actor, actor, critic, None, warm[:, :2])
 

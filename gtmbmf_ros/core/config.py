@@ -157,9 +157,11 @@ class PlannerConfig:
     plan_min_std: float = knob(0.05, "cem/mppi: lower bound of a refitted std (fraction of the "
                                "half action range; plan_std wins if smaller), so a round "
                                "never collapses onto one sequence.", 0.0, 10.0)
-    plan_warm_start: bool = knob(True, "cem/mppi acting (algo mpc): start each env step from "
-                                 "the previous step's final mean, shifted by one step (the "
-                                 "last action repeated), as TD-MPC2 does; reset at every "
+    plan_warm_start: bool = knob(True, "cem/mppi acting (algo mpc): draw half of each env "
+                                 "step's first round around the previous step's final mean, "
+                                 "shifted by one step (the last action repeated), the other "
+                                 "half as a cold start does (mu's proposals stay), as TD-MPC2 "
+                                 "does; reset at every "
                                  "episode start. Imitation labels on replay states never "
                                  "warm-start (no previous plan exists for a sampled state).")
     plan_batch: int = knob(0, "Start states labelled per imitation update (0: the whole "

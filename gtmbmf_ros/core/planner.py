@@ -13,7 +13,8 @@ start states.
 
 ``random`` (the paper) draws all K sequences at once. ``cem`` and ``mppi`` (after TD-MPC2's
 planner) spend the same K scored sequences in ``iterations`` rounds: the first round draws as
-random shooting does (or, warm-started, around the previous env step's shifted plan), each
+random shooting does (or, warm-started, half around the previous env step's shifted plan and
+half as random shooting draws, so mu's proposals stay in the round, as in TD-MPC2), each
 later round draws from a per-state diagonal Gaussian over the H x A sequence refitted to the
 previous round's elites (cem: their mean and std; mppi: weighted by exp(score / temperature)),
 its mean always scored as sample 0. The label is the best sequence scored in any round, so
@@ -253,7 +254,8 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
     value is the target pair's Q'(s, mu'(s)), or ``value`` where given (learner=sac: the soft
     V of ``SoftStateValue``). ``generator`` must live on the states' device.
     ``warm`` [B, H, A] (cem/mppi; ``shift_plan`` of the previous step's ``mean``): the first
-    round is drawn around it with std ``settings.std`` instead of as random shooting draws.
+    half of the first round (rounded up) is drawn around it with std ``settings.std`` (sample
+    0 the plan itself), the rest as a cold first round draws them (``first_sequences``).
     """
     st, n = settings, states.shape[0]
     if st.horizon == 0:
@@ -293,7 +295,15 @@ def _iterate(states: torch.Tensor, st: PlannerSettings, model: WorldModel, actor
             if warm.shape != (n, st.horizon, a_dim):
                 raise ValueError(f"warm start plan of shape {tuple(warm.shape)}, expected "
                                  f"{(n, st.horizon, a_dim)}")
-            seqs = gaussian_sequences(warm, max_std, k, low, high, generator)
+            # a round drawn only around the shifted plan loses mu's rollout and its
+            # perturbations, and on HalfCheetah the plan then drifts to a worse gait than a
+            # cold start finds (docs/results.md, "Planners"); TD-MPC2 keeps its policy's
+            # samples next to the warm Gaussian for the same reason
+            near = k - k // 2
+            seqs = gaussian_sequences(warm, max_std, near, low, high, generator)
+            if k > near:
+                seqs = torch.cat([seqs, first_sequences(states, st, k - near, model, actor,
+                                                        actor_t, low, high, generator)], 1)
         else:
             seqs = first_sequences(states, st, k, model, actor, actor_t, low, high, generator)
         scores = score_sequences(states, seqs, model, st.gamma, value, st.precision != "exact",
