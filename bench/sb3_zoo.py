@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import median  # noqa: E402
+from common import median, note_machine  # noqa: E402
 
 from gtmbmf_ros.core.episodes import EVAL_SEED_OFFSET  # noqa: E402
 from gtmbmf_ros.core.trainer import evaluate  # noqa: E402
@@ -101,6 +101,7 @@ def run_seed(task: Task, algo: str, seed: int, budget: int, save_every: int, out
                 for r in csv.DictReader(evals_path.open())]
     if (out / "done.json").exists():
         return rows
+    note_machine(out)
     env = make_env(task.env_id, seed=seed)
     eval_env = make_env(task.env_id, seed=seed + EVAL_SEED_OFFSET)
     if (out / "model.zip").exists():
