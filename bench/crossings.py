@@ -1,6 +1,6 @@
 """First and sustained threshold crossings of finished runs (evals.csv), per run and median.
 
-    .venv/bin/python bench/crossings.py [--threshold -200] [--png F] RUN_DIR [RUN_DIR ...]
+    .venv/bin/python bench/crossings.py [--threshold -200] [--png F] [--qualify] RUN_DIR ...
 
 first: env steps of the first eval >= threshold. sustained: env steps after which every later
 eval of the run stays >= threshold (None if the last eval is below: not sustained within the
@@ -64,6 +64,8 @@ def main() -> None:
     ap.add_argument("--threshold", type=float, default=-200.0)
     ap.add_argument("--partial", action="store_true", help="include unfinished runs")
     ap.add_argument("--png", type=Path, help="write the share-above-threshold figure here")
+    ap.add_argument("--qualify", action="store_true", help="name groups parent/name: runs of "
+                    "the same name from different benches (SB3's sac_s0, our sac_s0) apart")
     ap.add_argument("runs", nargs="+")
     args = ap.parse_args()
     groups: dict[str, list[tuple[str, int | None, int | None, int]]] = {}
@@ -73,6 +75,7 @@ def main() -> None:
         if not evals or not (args.partial or (d / "done.json").exists()):
             continue
         name = re.sub(r"_s\d+$", "", d.name)
+        name = f"{d.resolve().parent.name}/{name}" if args.qualify else name
         curves.setdefault(name, []).append(evals)
         groups.setdefault(name, []).append((d.name, steps_to(evals, args.threshold),
                                             sustained(evals, args.threshold),
