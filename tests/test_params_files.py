@@ -317,3 +317,18 @@ def test_pendulum_sac_is_the_measured_variant():
     assert got == want
     assert effective_nodes(ROOT / "config" / "pendulum_sac.yaml") == \
         effective_nodes(ROOT / "config" / "pendulum.yaml")
+
+
+def test_half_cheetah_sac_is_the_measured_variant():
+    """config/half_cheetah_sac.yaml is the run docs/results.md measured (paper_bench --variants
+    "sac:learner=sac,policy_delay=1" on config/half_cheetah.yaml), nothing else but its
+    out_dir and target_noise, which that run set to 0.2 and SAC does not read (the only
+    reader is DDPG's TD target)."""
+    over = {"learner": "sac", "policy_delay": 1, "target_noise": 0.0}
+    want = load_config(ROOT / "config" / "half_cheetah.yaml", over).flat()
+    got = load_config(ROOT / "config" / "half_cheetah_sac.yaml").flat()
+    assert got.pop("out_dir") == "runs/half_cheetah_sac"
+    want.pop("out_dir")
+    assert got == want
+    assert effective_nodes(ROOT / "config" / "half_cheetah_sac.yaml") == \
+        effective_nodes(ROOT / "config" / "half_cheetah.yaml")
