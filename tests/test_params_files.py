@@ -304,31 +304,27 @@ def test_trainer_cli_exits_2_on_a_bad_config(tmp_path, argv, reason):
     assert not out.exists()
 
 
-def test_pendulum_sac_is_the_measured_variant():
-    """config/pendulum_sac.yaml is the run docs/results.md measured for item 6: the pendulum
-    file with the bench's five overrides (paper_bench --variants "sacfastpe4m4b15:..."),
-    nothing else but its out_dir. A change to either file must show up here."""
-    over = {"learner": "sac", "plan_precision": "fast", "plan_every": 4, "label_memory": 4,
-            "blend_horizon": 15}
-    want = load_config(ROOT / "config" / "pendulum.yaml", over).flat()
-    got = load_config(ROOT / "config" / "pendulum_sac.yaml").flat()
-    assert got.pop("out_dir") == "runs/pendulum_sac"
-    want.pop("out_dir")
-    assert got == want
-    assert effective_nodes(ROOT / "config" / "pendulum_sac.yaml") == \
-        effective_nodes(ROOT / "config" / "pendulum.yaml")
+# a shipped variant file is the bench run docs/results.md measured: its base file with the
+# run's overrides (paper_bench --variants ...), nothing else but its out_dir
+MEASURED_VARIANTS = {
+    # item 6, "Sessions 16-17": paper_bench --variants "sacfastpe4m4b15:..."
+    "pendulum_sac": ("pendulum", {"learner": "sac", "plan_precision": "fast", "plan_every": 4,
+                                  "label_memory": 4, "blend_horizon": 15}),
+    # "Session 21": --variants "sac:learner=sac,policy_delay=1"; that run also kept
+    # target_noise 0.2, which SAC does not read (the only reader is DDPG's TD target)
+    "half_cheetah_sac": ("half_cheetah", {"learner": "sac", "policy_delay": 1,
+                                          "target_noise": 0.0}),
+}
 
 
-def test_half_cheetah_sac_is_the_measured_variant():
-    """config/half_cheetah_sac.yaml is the run docs/results.md measured (paper_bench --variants
-    "sac:learner=sac,policy_delay=1" on config/half_cheetah.yaml), nothing else but its
-    out_dir and target_noise, which that run set to 0.2 and SAC does not read (the only
-    reader is DDPG's TD target)."""
-    over = {"learner": "sac", "policy_delay": 1, "target_noise": 0.0}
-    want = load_config(ROOT / "config" / "half_cheetah.yaml", over).flat()
-    got = load_config(ROOT / "config" / "half_cheetah_sac.yaml").flat()
-    assert got.pop("out_dir") == "runs/half_cheetah_sac"
+@pytest.mark.parametrize("variant", MEASURED_VARIANTS)
+def test_a_variant_file_is_the_measured_run(variant):
+    """A change to either file must show up here."""
+    base, over = MEASURED_VARIANTS[variant]
+    want = load_config(ROOT / "config" / f"{base}.yaml", over).flat()
+    got = load_config(ROOT / "config" / f"{variant}.yaml").flat()
+    assert got.pop("out_dir") == f"runs/{variant}"
     want.pop("out_dir")
     assert got == want
-    assert effective_nodes(ROOT / "config" / "half_cheetah_sac.yaml") == \
-        effective_nodes(ROOT / "config" / "half_cheetah.yaml")
+    assert effective_nodes(ROOT / "config" / f"{variant}.yaml") == \
+        effective_nodes(ROOT / "config" / f"{base}.yaml")
