@@ -4,7 +4,8 @@
 # Use it as config/pendulum.yaml (ros2 run ... --params-file, or trainer --config).
 # docs/results.md "HalfCheetah-v5": eval at 50k steps 4,373 (median, 3 seeds; target 3,500),
 # DDPG with the same file (algo: ddpg, so TD3 here) 3,655 (session 3's table); rerun in
-# session 20 on the same seeds: 2,844, 3,962 with planner: cem (docs/results.md "Session 20").
+# session 20 on the same seeds: 2,844, 3,962 with planner: cem (docs/results.md "Session 20");
+# at 100k 5,884. SAC as the learner, 4,343 at 50k: config/half_cheetah_sac.yaml ("Session 21").
 /**:
   ros__parameters:
     env_id: HalfCheetah-v5

@@ -1,7 +1,8 @@
 # GT-Mb-Mf with SAC as the learner on HalfCheetah-v5: config/half_cheetah.yaml's world model,
 # planner and schedule, with SAC's actor and soft critic under every stage (issue 17 items 2
-# and 5, beyond the paper). docs/results.md "Session 21" has its evals at 25k, 50k and 100k
-# next to config/half_cheetah.yaml's, our TD3's and SB3 SAC's.
+# and 5, beyond the paper). docs/results.md "Session 21": eval at 50k steps 4,784 / 4,047 /
+# 4,343 (median 4,343, seeds 0-2; target 3,500, issue 17's 5,500 missed) against
+# config/half_cheetah.yaml's 2,844 (cem: 3,962) and SB3 SAC's 3,506 (rl-zoo, seed 0).
 #   ROS:    python -m gtmbmf_ros.launch --params-file config/half_cheetah_sac.yaml
 #   no ROS: python -m gtmbmf_ros.core.trainer --config config/half_cheetah_sac.yaml
 /**:
