@@ -274,8 +274,11 @@ def pretrained_state(cfg: Config) -> dict:
 
 
 def label_agreement(cfg: Config, state: dict, plans: int, precision: str = "fast") -> None:
-    """``precision`` (fast or bf16) vs exact on the same sampled sequences of real imitation
-    plans."""
+    """``precision`` (fast, bf16, or bf16rN: bf16 with plan_rescore N) vs exact on the same
+    sampled sequences of real imitation plans."""
+    name, rescore = precision, 0
+    if precision.startswith("bf16r"):
+        precision, rescore = "bf16", int(precision[len("bf16r"):])
     env = make_env(cfg.trainer.env_id, seed=0)
     agent = Agent(*env_spaces(env), cfg, seed=0)
     agent.load_state_dict(copy.deepcopy(state))
@@ -292,14 +295,15 @@ def label_agreement(cfg: Config, state: dict, plans: int, precision: str = "fast
         exact = plan(states, st, agent.model, agent.actor, agent.actor_t, agent.critic_t,
                      agent.gen)
         agent.gen.set_state(g)
-        fast = plan(states, PlannerSettings(**{**vars(st), "precision": precision}), agent.model,
+        fast = plan(states, PlannerSettings(**{**vars(st), "precision": precision,
+                                               "rescore": rescore}), agent.model,
                     agent.actor, agent.actor_t, agent.critic_t, agent.gen)
         equal = (exact.action == fast.action).all(1)
         same += int(equal.sum())
         total += states.shape[0]
         diffs.append(float((exact.best_score - fast.best_score).abs().max()))
         moved += (exact.action - fast.action).abs().max(1).values[~equal].tolist()
-    print(f"labels: precision={precision} picked the exact label for {same} of {total} start states "
+    print(f"labels: precision={name} picked the exact label for {same} of {total} start states "
           f"({plans} plans, H 10..1); largest |best-score difference| {max(diffs):.2e}; "
           f"where the label differs, it moved by {np.mean(moved) if moved else 0:.3f} on "
           f"average (action range {float(agent.high[0] - agent.low[0]):g})")
@@ -326,7 +330,8 @@ def main() -> None:
     ap.add_argument("--labels-checkpoint", help="a trainer checkpoint.pt whose agent the label "
                     "check uses (default: the agent after stage 1)")
     ap.add_argument("--labels-precision", default="fast",
-                    help="the precisions the label check compares with exact: fast,bf16")
+                    help="the precisions the label check compares with exact: fast,bf16 "
+                    "(bf16r8: bf16 with plan_rescore 8)")
     ap.add_argument("--compile", action="store_true", help="also time torch.compile")
     ap.add_argument("--profile", action="store_true", help="also time the planner's parts")
     ap.add_argument("--variants", help="the variants next to today's, replacing the built-in "

@@ -443,3 +443,72 @@ def test_feature_major_mlp_refuses_layers_it_does_not_compute():
                                     torch.nn.Linear(4, 1))):
         with pytest.raises(TypeError, match="expects Linear"):
             FeatureMajorMLP(net)
+
+
+def _deep_nets(sac: bool = False):
+    """Networks with hidden-to-hidden layers (where bf16 rounds) and a trained-looking model."""
+    from gtmbmf_ros.core.networks import GaussianActor, SoftStateValue
+    torch.manual_seed(3)
+    low, high = torch.tensor(LOW), torch.tensor(HIGH)
+    actor = (GaussianActor if sac else Actor)(OBS, ACT, [64, 64], low, high)
+    critic = Critic(OBS, ACT, [64, 64], twin=True)
+    with torch.no_grad():       # values of a few units, as a trained critic's, not ~0
+        critic.net[-1].weight.mul_(30.0)
+        critic.net2[-1].weight.mul_(30.0)
+    model = _trained_looking(WorldModel(OBS, ACT, [32], termination_head=False), OBS)
+    value = SoftStateValue(actor, critic, 0.2) if sac else StateValue(actor, critic)
+    return actor, critic, model, value, low, high
+
+
+@pytest.mark.parametrize("sac", [False, True])
+def test_bf16_rescore_replaces_the_shortlist_by_float32_scores(sac):
+    actor, critic, model, value, low, high = _deep_nets(sac)
+    s = torch.randn(8, OBS)
+    seqs = sample_sequences(8, 64, 3, low, high, torch.Generator().manual_seed(0))
+    fast = score_sequences(s, seqs, model, GAMMA, value, fast=True)
+    bf16 = score_sequences(s, seqs, model, GAMMA, value, fast=True, value_dtype=torch.bfloat16)
+    assert not torch.allclose(bf16, fast, rtol=0, atol=1e-4)      # bf16 did round
+    m = 5
+    got = score_sequences(s, seqs, model, GAMMA, value, fast=True,
+                          value_dtype=torch.bfloat16, rescore=m)
+    top = bf16.topk(m, dim=1).indices
+    short = torch.zeros_like(bf16, dtype=torch.bool).scatter_(1, top, True)
+    assert torch.allclose(got[short], fast[short], rtol=1e-5, atol=1e-5)
+    assert torch.equal(got[~short], bf16[~short])
+    every = score_sequences(s, seqs, model, GAMMA, value, fast=True,
+                            value_dtype=torch.bfloat16, rescore=64)
+    assert torch.allclose(every, fast, rtol=1e-5, atol=1e-5)
+    assert torch.equal(every.argmax(1), fast.argmax(1))
+    # exact / fast precision ignore it: nothing was rounded
+    assert torch.equal(score_sequences(s, seqs, model, GAMMA, value, fast=True, rescore=m), fast)
+
+
+def test_bf16_rescore_gives_back_fasts_labels():
+    actor, critic, model, value, low, high = _deep_nets()
+    s = torch.randn(64, OBS)
+    k = 128
+
+    def labels(**kw):
+        out = plan(s, settings(3, k, **kw), model, actor, actor, critic,
+                   torch.Generator().manual_seed(1))
+        return out.action
+    fast, bf16 = labels(precision="fast"), labels(precision="bf16")
+    rescored = labels(precision="bf16", rescore=8)
+    same = lambda a: int((a == fast).all(1).sum())      # noqa: E731
+    assert same(bf16) < 64                              # bf16 alone moves labels here
+    assert same(rescored) > same(bf16) and same(rescored) >= 62
+    assert torch.equal(labels(precision="bf16", rescore=k), fast)
+    with pytest.raises(ValueError, match="rescore >= 0"):
+        settings(3, k, rescore=-1)
+
+
+def test_plan_rescore_is_a_live_knob_that_reaches_the_settings():
+    from gtmbmf_ros.core.config import Config, ConfigError, spec_by_name
+    assert not spec_by_name()["plan_rescore"].read_only
+    cfg = Config()
+    assert cfg.planner.plan_rescore == 0
+    cfg.set_flat("plan_rescore", 8)
+    assert PlannerSettings.from_config(cfg, 3, LOW, HIGH).rescore == 8
+    with pytest.raises(ConfigError):
+        cfg.set_flat("plan_rescore", -1)
+    assert cfg.planner.plan_rescore == 8

@@ -188,6 +188,14 @@ class PlannerConfig:
                                "where bfloat16 matmuls are native: AMX / AVX512-BF16 CPUs, "
                                "GPUs; slower elsewhere).",
                                choices=PLAN_PRECISION)
+    plan_rescore: int = knob(0, "plan_precision bf16: the best this many sequences of each "
+                             "start state by their bf16 score are scored again with the "
+                             "float32 terminal value (fast's), so the label is picked by "
+                             "float32 scores among them; the other sequences keep their bf16 "
+                             "score (0: off, bf16 scores alone). A few per state cost a few "
+                             "K-ths of the value and give back nearly every label of fast "
+                             "(docs/results.md, 'Session 22'). Used only with bf16.",
+                             0, 100_000)
 
 
 @dataclass

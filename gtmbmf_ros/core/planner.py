@@ -30,7 +30,7 @@ import torch
 
 from .config import PLAN_PRECISION, PLAN_SAMPLING, PLANNERS, Config
 from .networks import Actor, Critic, SoftStateValue, StateValue, WorldModel
-from .rollout import imagine, imagine_fast, policy_actions
+from .rollout import Rollout, imagine, imagine_fast, policy_actions
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,9 @@ class PlannerSettings:
     value's hidden-to-hidden layers in bfloat16 (``FeatureMajorMLP``), where most of a plan's
     FLOPs are: Q'(s_H, mu'(s_H)) off by about 1e-3 relative, i.e. by tenths once the critic
     has learned, so labels move between sequences whose scores are that close (30-45 % of
-    them on trained pendulum agents). ``keep_samples`` returns every sequence and
+    them on trained pendulum agents); ``rescore`` > 0 with bf16: each state's best ``rescore``
+    sequences by the bf16 score are scored again with the float32 value (``rescore_best``),
+    so bf16 only shortlists and float32 picks. ``keep_samples`` returns every sequence and
     score (tests, diagnostics). ``method`` and the fields after it: see the module docstring
     and ``PlannerConfig`` (``elite_frac``, ``std`` and ``min_std`` as there).
     """
@@ -70,6 +72,7 @@ class PlannerSettings:
     temperature: float = 0.5
     std: float = 0.5
     min_std: float = 0.05
+    rescore: int = 0
 
     def __post_init__(self) -> None:
         # the box may come as tensors or arrays; stored as floats so settings stay plain data
@@ -85,6 +88,8 @@ class PlannerSettings:
                 or self.std <= 0 or self.min_std < 0:
             raise ValueError("planner needs iterations >= 1, 0 < elite_frac <= 1, "
                              "temperature > 0, std > 0 and min_std >= 0")
+        if self.rescore < 0:
+            raise ValueError(f"planner needs rescore >= 0, got {self.rescore}")
         if self.horizon < 0 or self.num_samples < 1:
             raise ValueError(f"planner needs horizon >= 0 and num_samples >= 1, got "
                              f"{self.horizon} and {self.num_samples}")
@@ -101,7 +106,7 @@ class PlannerSettings:
                    sampling=p.plan_sampling, noise=p.plan_noise, precision=p.plan_precision,
                    method=p.planner, iterations=p.plan_iterations,
                    elite_frac=p.plan_elite_frac, temperature=p.plan_temperature,
-                   std=p.plan_std, min_std=p.plan_min_std)
+                   std=p.plan_std, min_std=p.plan_min_std, rescore=p.plan_rescore)
 
     @property
     def rounds(self) -> tuple[int, ...]:
@@ -139,10 +144,12 @@ def sample_sequences(batch: int, k: int, horizon: int, low: torch.Tensor, high: 
 def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldModel,
                     gamma: float, value: StateValue | SoftStateValue | None,
                     fast: bool = False,
-                    value_dtype: torch.dtype | None = None) -> torch.Tensor:
+                    value_dtype: torch.dtype | None = None, rescore: int = 0) -> torch.Tensor:
     """Scores [B, K] of action sequences [B, K, H, A] rolled out from states [B, S];
     ``value`` None scores without the terminal bootstrap; ``fast``: precision="fast";
-    ``value_dtype`` (with ``fast``): the terminal value's hidden layers in that dtype."""
+    ``value_dtype`` (with ``fast``): the terminal value's hidden layers in that dtype;
+    ``rescore`` (with ``value_dtype``): each state's best ``rescore`` scores are replaced by
+    their float32 ones (``rescore_best``)."""
     b, k, horizon, a_dim = sequences.shape
     s = states.unsqueeze(1).expand(b, k, states.shape[-1]).reshape(b * k, -1)
     acts = sequences.reshape(b * k, horizon, a_dim)
@@ -150,7 +157,26 @@ def score_sequences(states: torch.Tensor, sequences: torch.Tensor, model: WorldM
         roll = imagine_fast(model, s, gamma, horizon, acts, value, value_dtype=value_dtype)
     else:
         roll = imagine(model, s, gamma, horizon, actions=acts, value=value)
-    return roll.total(gamma, horizon).view(b, k)
+    scores = roll.total(gamma, horizon).view(b, k)
+    if rescore and value is not None and value_dtype is not None:
+        rescore_best(scores, roll, value, gamma, horizon, rescore)
+    return scores
+
+
+def rescore_best(scores: torch.Tensor, roll: Rollout, value: StateValue | SoftStateValue,
+                 gamma: float, horizon: int, m: int) -> None:
+    """Replace, in place, each row's ``m`` best low-precision scores [B, K] by the same
+    rollouts' scores with the float32 feature-major terminal value (precision fast's).
+
+    The rollout's reward and s_H are float32 already; only V(s_H) is recomputed, on B x m of
+    the B x K rows. Low precision then only chooses which sequences reach the float32
+    comparison, and with m above its rounding band the label is the one fast would pick."""
+    b, k = scores.shape
+    top = scores.topk(min(m, k), dim=1).indices
+    rows = (top + k * torch.arange(b, device=scores.device).unsqueeze(1)).reshape(-1)
+    v = value.feature_major()(roll.last_obs[rows].t().contiguous())
+    exact = roll.reward[rows] + (gamma ** horizon) * roll.alive[rows] * v
+    scores.view(-1)[rows] = exact
 
 
 def _value_dtype(st: "PlannerSettings") -> torch.dtype | None:
@@ -271,7 +297,7 @@ def plan(states: torch.Tensor, settings: PlannerSettings, model: WorldModel, act
     seqs = first_sequences(states, st, st.num_samples, model, actor, actor_t, low, high,
                            generator)
     scores = score_sequences(states, seqs, model, st.gamma, value, st.precision != "exact",
-                             _value_dtype(st))
+                             _value_dtype(st), st.rescore)
     best_score, best = scores.max(1)
     action = seqs[torch.arange(n, device=states.device), best, 0]
     return PlanResult(action, best_score, scores if st.keep_samples else None,
@@ -307,7 +333,7 @@ def _iterate(states: torch.Tensor, st: PlannerSettings, model: WorldModel, actor
         else:
             seqs = first_sequences(states, st, k, model, actor, actor_t, low, high, generator)
         scores = score_sequences(states, seqs, model, st.gamma, value, st.precision != "exact",
-                                 _value_dtype(st))
+                                 _value_dtype(st), st.rescore)
         all_seqs.append(seqs)
         all_scores.append(scores)
         mean, std = refit(seqs, scores, st, min_std, max_std)
