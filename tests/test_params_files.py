@@ -314,6 +314,10 @@ MEASURED_VARIANTS = {
     # target_noise 0.2, which SAC does not read (the only reader is DDPG's TD target)
     "half_cheetah_sac": ("half_cheetah", {"learner": "sac", "policy_delay": 1,
                                           "target_noise": 0.0}),
+    # "Session 22: Hopper to 100k steps": --variants "sac:learner=sac,twin_critic=true,
+    # policy_delay=1,actor_lr=0.0003,critic_lr=0.0003"
+    "hopper_sac": ("hopper", {"learner": "sac", "twin_critic": True, "policy_delay": 1,
+                              "actor_lr": 0.0003, "critic_lr": 0.0003}),
 }
 
 
