@@ -1,7 +1,9 @@
 # GT-Mb-Mf with SAC as the learner on Hopper-v5: config/hopper.yaml's world model, planner and
 # schedule, with SAC's actor and soft critic under every stage at SAC's usual learning rates
 # (issue 17 item 4, beyond the paper). docs/results.md "Session 22: Hopper to 100k steps"
-# gives its evals next to DDPG's (config/hopper.yaml with algo: ddpg) and SAC's alone.
+# (5 seeds): mean of the evals over the last 20k steps 748 (median) against DDPG's
+# (config/hopper.yaml with algo: ddpg) 311 and SAC alone's 419, evals >= 1,000 on 4 of 5
+# seeds; its final policies swing more (337 against DDPG's 410 on 100 shared starts).
 #   ROS:    python -m gtmbmf_ros.launch --params-file config/hopper_sac.yaml
 #   no ROS: python -m gtmbmf_ros.core.trainer --config config/hopper_sac.yaml
 /**:
