@@ -167,14 +167,27 @@ def _start(out: Path, *extra: str) -> subprocess.Popen:
         start_new_session=True)
 
 
-def _wait_rows(out: Path, n: int, p: subprocess.Popen, timeout: float = 300) -> None:
-    end = time.monotonic() + timeout
+def _wait_rows(out: Path, n: int, p: subprocess.Popen, since: float,
+               timeout: float = 300) -> None:
+    """Until episodes.csv holds ``n`` rows and was written after ``since``: rows a killed run
+    left behind do not count, so the signal reaches this process, not its interpreter start."""
+    end, csv = time.monotonic() + timeout, out / "episodes.csv"
     while time.monotonic() < end:
-        if (out / "episodes.csv").exists() and len(read_csv(out / "episodes.csv")) >= n:
+        if csv.exists() and csv.stat().st_mtime >= since and len(read_csv(csv)) >= n:
             return
         assert p.poll() is None, p.communicate()[0]
-        time.sleep(0.05)
+        time.sleep(0.01)
     raise TimeoutError(f"{n} episodes")
+
+
+def _into_next_episode(out: Path, n: int, p: subprocess.Popen, since: float,
+                       rng: random.Random) -> None:
+    """Wait for row ``n`` and row ``n + 1``, then sleep a random part of the time between
+    them: the signal lands inside the episode after, on a fast CPU as on a slow one."""
+    _wait_rows(out, n, p, since)
+    t = time.monotonic()
+    _wait_rows(out, n + 1, p, since)
+    time.sleep(rng.uniform(0.0, 0.9) * (time.monotonic() - t))
 
 
 def test_signals_at_random_points_then_resume_keeps_the_books(tmp_path):
@@ -183,9 +196,9 @@ def test_signals_at_random_points_then_resume_keeps_the_books(tmp_path):
     out, rng = tmp_path / "run", random.Random(7)
     plan = [(signal.SIGINT, 1), (signal.SIGKILL, 2), (signal.SIGTERM, 3)]
     for i, (sig, rows_before) in enumerate(plan):
+        since = time.time()
         p = _start(out, *(["--resume"] if i else []))
-        _wait_rows(out, rows_before, p)
-        time.sleep(rng.uniform(0.0, 1.5))           # somewhere in the next episode
+        _into_next_episode(out, rows_before, p, since, rng)
         os.killpg(p.pid, sig)
         text = p.communicate(timeout=120)[0]
         assert "Traceback" not in text, text
@@ -206,3 +219,26 @@ def test_signals_at_random_points_then_resume_keeps_the_books(tmp_path):
     assert p.returncode == 0, text
     assert "done: 8 episodes, 1600 env steps" in text, text
     books(out, 1600)
+
+
+def test_a_signal_while_the_run_directory_opens_is_a_clean_stop(tmp_path):
+    """A resume trims episodes.csv to the checkpoint while the session opens; SIGTERM at that
+    moment (here: sent from inside Session.__init__) stops the run the usual way, exit 143 and
+    one line, instead of killing it halfway through."""
+    sets = [f"--set={k}={v}" for k, v in {**TINY, "total_steps": 200, "algo": "ddpg"}.items()]
+    script = (
+        "import os, signal, sys\n"
+        "from gtmbmf_ros.core import session, trainer\n"
+        "real = session.Session.__init__\n"
+        "def init(self, *a, **k):\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    real(self, *a, **k)\n"
+        "session.Session.__init__ = init\n"
+        "sys.exit(trainer.main(sys.argv[1:]))\n")
+    p = subprocess.run([sys.executable, "-c", script, "--quiet", "--out", str(tmp_path / "run"),
+                        "--config", str(ROOT / "config/pendulum.yaml"), *sets],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 128 + signal.SIGTERM, p.stdout + p.stderr
+    assert "Traceback" not in p.stderr, p.stderr
+    assert "stopped by SIGTERM after 0 episodes, 0 env steps" in p.stdout, p.stdout
+    assert len(p.stdout.strip().splitlines()) == 1, p.stdout

@@ -140,7 +140,7 @@ class Trainer:
         stopped = False
         try:
             while (ep := s.episode_plan().next()) is not None:
-                if not self.run_episode(ep, stop) or stop():
+                if stop() or not self.run_episode(ep, stop) or stop():
                     stopped = True
                     break
         finally:
@@ -176,6 +176,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="pre-fill the replay buffer from recorded bag folders")
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
+    # a signal only asks to stop: the loop ends after the step in progress, never inside an
+    # update or a checkpoint write, and the final checkpoint is written. Installed before the
+    # session opens the run directory (a resume trims its CSVs there), so a signal while it
+    # does is honoured the same way. The handler only appends (no lock: a second Ctrl-C
+    # interrupting the first handler cannot deadlock).
+    got: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda n, _f: got.append(n))
     try:
         overrides = parse_overrides(args.set)
         for flag in ("resume", "overwrite"):
@@ -191,12 +199,6 @@ def main(argv: list[str] | None = None) -> int:
     except (SessionError, ValueError) as exc:
         print(f"trainer: refusing to start: {exc}", file=sys.stderr)
         return 2
-    # a signal only asks to stop: the loop ends after the step in progress, never inside an
-    # update or a checkpoint write, and the final checkpoint is written. The handler only
-    # appends (no lock: a second Ctrl-C interrupting the first handler cannot deadlock).
-    got: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda n, _f: got.append(n))
     p = trainer.train(lambda: bool(got))
     outputs = [n for n in ("episodes.csv", "evals.csv", "curve.png", "checkpoint.pt")
                if (trainer.out / n).exists()]
