@@ -130,3 +130,30 @@ def test_realtime_learner_stops_and_dies_mid_run(ros_env, watcher, tmp_path):
     print(f"\nreal-time learner stop + kill: {len(rows)} episodes booked "
           f"({sorted(int(r['length']) for r in rows)}), sim sent "
           f"{len(_train(watcher))} training transitions for a budget of {total}")
+
+
+def test_plan_async_learner_imitates_on_its_planner_thread_and_exits(ros_env, watcher, tmp_path):
+    """``plan_async: true``: the learner's labels come from its planner thread through the
+    imitation stage (``async_plans`` in learner_status), the run ends on budget with every
+    transition booked and the node exits 0 (the thread stopped); without ``decoupled`` the
+    same parameter is refused at start with one line."""
+    total = 4 * EP_LEN                       # stage 1, H 2, H 1, stage 3
+    over = {**graph.FAST, **RT, "total_steps": total, "out_dir": str(tmp_path / "run")}
+    refused = ros_env.spawn_node("gtmbmf_ros.nodes.learner", graph.ros_args(
+        {**over, "decoupled": False, "plan_async": True, "out_dir": str(tmp_path / "no")}))
+    assert refused.wait(120) == 2, ros_env.output(refused)
+    err = ros_env.output(refused)
+    assert "plan_async needs a decoupled learner" in err and "Traceback" not in err, err
+    assert not (tmp_path / "no" / "checkpoint.pt").exists()
+    args = graph.ros_args({**over, "plan_async": True})
+    learner = ros_env.spawn_node("gtmbmf_ros.nodes.learner", args)
+    policy = ros_env.spawn_node("gtmbmf_ros.nodes.policy", args)
+    sim = ros_env.spawn_node("gtmbmf_ros.nodes.sim", args)
+    assert learner.wait(300) == 0, ros_env.all_output()
+    plans = [int(s["async_plans"]) for s in watcher.messages("learner_status")
+             if "async_plans" in s and s["stage"] == "2"]
+    assert plans and max(plans) > 0, plans
+    done = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    assert done["session"]["sources"]["."]["train_steps"] == total
+    assert done["agent"]["schedule"]["stage"] == 3
+    assert sim.poll() is None and policy.poll() is None

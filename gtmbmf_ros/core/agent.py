@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import collections
 import copy
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 import torch
@@ -24,6 +24,9 @@ from .networks import Actor, Critic, GaussianActor, SoftStateValue, WorldModel
 from .planner import PlannerSettings, PlanResult, plan, shift_plan
 from .replay_buffer import ReplayBuffer
 from .schedule import PRETRAIN, Schedule
+
+if TYPE_CHECKING:
+    from .background_planner import BackgroundPlanner
 
 LR_FIELDS = {"actor_lr": "opt_actor", "critic_lr": "opt_critic", "model_lr": "opt_model"}
 
@@ -86,6 +89,8 @@ class Agent:
             collections.deque(maxlen=cfg.planner.label_memory)
         # cem/mppi acting: the previous env step's final mean, warm-starting the next step
         self._warm: torch.Tensor | None = None
+        # plan_async (decoupled learners): labels from a planner thread instead of plan()
+        self.background: BackgroundPlanner | None = None
 
     # -- acting --------------------------------------------------------------------------
     @property
@@ -175,6 +180,8 @@ class Agent:
         self._labels, self._label_uses = None, 0     # labels are shared within one env step
         if not self.schedule.imitating:     # labels from before a stage change never return
             self._label_memory.clear()
+        if self.background is not None:
+            self.background.exchange()
         if self.uses_model() and lc.model_updates_per_step > 0:
             refresh_normalizers(self.model, self.buffer)
             for _ in range(lc.model_updates_per_step):
@@ -302,6 +309,11 @@ class Agent:
         plan_batch states of the minibatch at every plan_every-th actor update of an env step,
         and the updates in between fit that call's states and labels again."""
         pc = self.cfg.planner
+        if self.background is not None and self._label_memory:
+            # the planner thread's newest plans (plan_every does not apply: they come as
+            # fast as it makes them); only a stage's first step waits for a plan of its own
+            return (torch.cat([s for s, _ in self._label_memory]),
+                    torch.cat([a for _, a in self._label_memory]))
         if self._labels is None or self._label_uses % pc.plan_every == 0:
             states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
             self._labels = (states, self.plan(states).action)

@@ -33,6 +33,7 @@ import numpy as np
 import yaml
 
 from .agent import Agent
+from .background_planner import BackgroundPlanner
 from .bookkeeping import SourceState, check_sequence
 from .checkpoint import (FORMAT, CheckpointError, CheckpointWriteError, load_checkpoint,
                          save_checkpoint, stale_temps)
@@ -76,10 +77,14 @@ class Session:
                  prefill: Iterable[str] = (), log: Log | None = None,
                  clock: Callable[[], float] = time.monotonic, save_config: bool = False,
                  weights_every: int = 10, weights_period_s: float | None = None,
-                 max_owed_updates: int = 0, report_every_s: float = REPORT_EVERY_S) -> None:
+                 max_owed_updates: int = 0, report_every_s: float = REPORT_EVERY_S,
+                 plan_async: bool = False) -> None:
         tc = cfg.trainer
         if len(set(sources)) != len(sources) or not sources:
             raise SessionError(f"sources must be distinct and at least one: {list(sources)}")
+        if plan_async and lockstep:
+            raise SessionError("plan_async needs a decoupled learner (decoupled: true): "
+                               "lockstep training plans in the update, as the trainer does")
         self.cfg, self.spaces, self.lockstep = cfg, spaces, lockstep
         self.log = log or PrintLog()
         self.clock = clock
@@ -132,6 +137,9 @@ class Session:
         # UTD_WINDOW_S seconds
         self._utd: deque = deque([(clock(), self.agent.env_steps, self.agent.critic_steps)])
         self._live = self.live()
+        # last: a run directory that cannot open leaves no thread behind
+        if plan_async:
+            self.agent.background = BackgroundPlanner(self.agent, seed=tc.seed + 2)
 
     # -- reading -------------------------------------------------------------------------
     def episode_plan(self, source: str = DEFAULT_SOURCE) -> EpisodePlan:
@@ -180,6 +188,8 @@ class Session:
                   "utd_10s": self.recent_utd(), "backlog": self.owed,
                   "forgiven_updates": self.forgiven,
                   "weights_age_s": round(self.clock() - self._weights_at, 3), **a.last_losses}
+        if a.background is not None:
+            values["async_plans"] = a.background.plans
         if len(self.sources) > 1:
             for s in self.sources.values():
                 values[f"ingested{s.name}"] = s.state.ingested
@@ -270,6 +280,11 @@ class Session:
         if 0 < self._max_owed < self.owed:
             self.forgiven += self.owed - self._max_owed
             self.owed = self._max_owed
+
+    def close(self) -> None:
+        """Stop the planner thread, if any (the caller has stopped calling train_step)."""
+        if self.agent.background is not None:
+            self.agent.background.close()
 
     def train_step(self) -> Due | None:
         """One ``update()`` owed to an ingested transition (``lockstep=False``), or None when

@@ -78,7 +78,8 @@ class LearnerNode(Node):
                 self.cfg, spaces, list(p["sources"]), lockstep=not p["decoupled"],
                 prefill=p["prefill_bags"], log=log, weights_every=p["weights_every"],
                 weights_period_s=p["weights_period_s"] if p["decoupled"] else None,
-                max_owed_updates=p["max_owed_updates"] if p["decoupled"] else 0)
+                max_owed_updates=p["max_owed_updates"] if p["decoupled"] else 0,
+                plan_async=p["plan_async"])
         except (SessionError, ValueError) as exc:   # ValueError: e.g. device cuda, no CUDA
             raise ConfigError(str(exc)) from None   # one line, exit 2 (run_node)
         if moves and start_stage != self.session.live()["stage"]:
@@ -287,6 +288,7 @@ class LearnerNode(Node):
             self.destroy_subscription(sub)
         self.stopping.set()
         self.trainer.join(timeout=60)
+        self.session.close()
         if self.cfg.trainer.checkpoint_every:
             with self.lock:
                 payload = self.session.snapshot()
