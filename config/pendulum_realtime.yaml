@@ -46,3 +46,5 @@
   ros__parameters:
     decoupled: true             # the robot does not wait: transitions go to the buffer on arrival,
                                 # updates run at the learner's pace (at most one per transition)
+    plan_async: true            # imitation labels planned on a second thread: an update never
+                                # waits for the planner (3x the stage-2 updates on 2 cores)

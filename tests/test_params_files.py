@@ -75,6 +75,11 @@ def test_effective_config_is_what_it_was(pinned):
         for name, value in want[node].items():
             assert name in nodes[node], f"{node}: {name} disappeared"
             assert _same(nodes[node][name], value), (node, name, nodes[node][name], value)
+        own = NODES[node].own()
+        for name in nodes[node].keys() - want[node].keys():     # added later: its default
+            default = own[name].default
+            default = list(default) if isinstance(default, tuple) else default
+            assert _same(nodes[node][name], default), (node, name, nodes[node][name], default)
 
 
 @pytest.mark.parametrize("task", TASKS, ids=lambda p: p.stem)

@@ -5,7 +5,7 @@
 # Session 9 changed it on purpose: schedule_clock updates (new), pretrain_steps 400,
 # reduce_every_steps 200, plan_every 4, plan_precision fast (real-time runs are not
 # seed-deterministic; the measurements behind it: docs/results.md, issue 16 item 4b).
-# Session 10: label_memory 4 (new).
+# Session 10: label_memory 4 (new). Session 24: the learner's plan_async true (new).
 /**:
   ros__parameters:
     actor_hidden:
@@ -69,6 +69,7 @@
     - ''
     weights_every: 10
     decoupled: true
+    plan_async: true
     weights_period_s: 1.0
     status_period: 1.0
     prefill_bags: []
