@@ -32,6 +32,10 @@
     plan_precision: fast        # the exact planner's labels up to ties, 1.5x faster
     label_memory: 4             # each actor step fits the last 4 plans' labels: as many
                                 # distinct labels as one plan per actor step, at no cost
+    blend_horizon: 10           # below H 10 the actor's loss moves from imitation towards
+                                # DDPG's: with plan_async the learner reaches H 7-5 within a
+                                # minute, where plain imitation fell below -200 on 43 % of the
+                                # evals after a first crossing, with the blend on 19 %
     out_dir: runs/pendulum_realtime
 
 /sim:

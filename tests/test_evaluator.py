@@ -354,7 +354,9 @@ def test_realtime_config_is_the_shipped_one_with_real_time_choices():
         "eval_every": 0, "eval_episodes": 10, "out_dir": "runs/pendulum_realtime",
         # the real-time learner's clock and its cheaper labels (docs/realtime.md)
         "schedule_clock": "updates", "pretrain_steps": 400, "reduce_every_steps": 200,
-        "plan_every": 4, "plan_precision": "fast", "label_memory": 4}
+        "plan_every": 4, "plan_precision": "fast", "label_memory": 4,
+        # the actor's loss moving to DDPG's at low H, which a fast learner reaches in a minute
+        "blend_horizon": 10}
     # on that clock the same schedule as the shipped episodes (200 steps each)
     assert rt["pretrain_steps"] == shipped["pretrain_episodes"] * 200
     assert rt["reduce_every_steps"] == shipped["reduce_every"] * 200
@@ -362,6 +364,7 @@ def test_realtime_config_is_the_shipped_one_with_real_time_choices():
     assert doc["/sim"]["ros__parameters"] == {"lockstep": False, "control_rate": 50.0}
     ev = doc["/evaluator"]["ros__parameters"]
     SnapshotTrigger(ev["eval_period_s"], 0, ev["eval_every_steps"])     # a valid trigger
+    assert doc["/learner"]["ros__parameters"] == {"decoupled": True, "plan_async": True}
 
 
 def test_bench_crossings_first_and_sustained():

@@ -5,7 +5,8 @@
 # Session 9 changed it on purpose: schedule_clock updates (new), pretrain_steps 400,
 # reduce_every_steps 200, plan_every 4, plan_precision fast (real-time runs are not
 # seed-deterministic; the measurements behind it: docs/results.md, issue 16 item 4b).
-# Session 10: label_memory 4 (new). Session 24: the learner's plan_async true (new).
+# Session 10: label_memory 4 (new). Session 24: the learner's plan_async true (new) and
+# blend_horizon 10.
 /**:
   ros__parameters:
     actor_hidden:
@@ -42,6 +43,7 @@
     plan_batch: 64
     plan_every: 4
     label_memory: 4
+    blend_horizon: 10
     plan_precision: fast
     algo: gtmbmf
     pretrain_episodes: 2
