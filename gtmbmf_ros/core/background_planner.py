@@ -85,9 +85,6 @@ class BackgroundPlanner:
         settings = PlannerSettings.from_config(a.cfg, a.schedule.horizon, a.low, a.high)
         self._jobs.put(PlanJob(batch.obs, settings, a.alpha))
 
-    def has_labels(self) -> bool:
-        return bool(self.agent._label_memory)
-
     def close(self) -> None:
         """Stop the worker (after the plan it is on) and wait for it."""
         self._stop = True
