@@ -8,8 +8,9 @@ Every variant starts from the same agent state (the shipped pendulum config afte
 pre-training steps, trained here once) and then runs real imitation-stage env steps (act, env
 step, observe, update; no evaluation) at each horizon of ``--horizons``. Variants take turns
 for ``--steps`` env steps per horizon per round, so machine load hits all of them alike.
-Env steps/s is given from thread CPU time (what this process got: the robust figure on a
-shared machine) and from wall-clock time; the stage-wide figure weights every horizon equally,
+Env steps/s is given from process CPU time (what this process got, a ``plan_overlap``
+variant's planner thread included: the robust cost figure on a shared machine) and from
+wall-clock time (the speed: with plan_overlap, on two cores, above the CPU figure); the stage-wide figure weights every horizon equally,
 as the schedule does (H drops by 1 every E_rd episodes).
 
 "today" is the shipped config on the planner of ``--baseline-rev`` (read with git show and
@@ -129,16 +130,25 @@ class Run:
     def run(self, horizon: int, steps: int) -> None:
         agent = self.agent
         agent.schedule.set(stage=2, horizon=horizon)
-        c0, w0 = time.thread_time(), time.perf_counter()
+        # process CPU: a plan_overlap variant's planner thread counts too
+        c0, w0 = time.process_time(), time.perf_counter()
+        worker = agent.overlap.worker if agent.overlap is not None else None
+        calls0, cpu0 = (worker.calls, worker.cpu_s) if worker else (0, 0.0)
         for _ in range(steps):
             action = agent.act(self.obs, explore=True)
             nxt, r, term, trunc, _ = self.env.step(action)
             agent.observe(self.obs, action, float(r), nxt, bool(term), bool(trunc))
             agent.update()
             self.obs = nxt if not (term or trunc) else self.env.reset()[0]
-        self.cpu[horizon] = self.cpu.get(horizon, 0.0) + time.thread_time() - c0
+        self.cpu[horizon] = self.cpu.get(horizon, 0.0) + time.process_time() - c0
         self.wall[horizon] = self.wall.get(horizon, 0.0) + time.perf_counter() - w0
         self.steps[horizon] = self.steps.get(horizon, 0) + steps
+        worker = agent.overlap.worker if agent.overlap is not None else None
+        if worker is not None:      # the calls the planner thread made (timed in it)
+            calls = worker.calls - calls0
+            self.plans += calls
+            self.plan_cpu += worker.cpu_s - cpu0
+            self.plan_flops += calls * plan_flops(agent, agent.cfg.planner.plan_batch)
 
     def stage_rate(self, clock: dict[int, float]) -> float:
         """Env steps/s over a stage that spends equally many steps at every horizon."""

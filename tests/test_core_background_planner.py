@@ -50,13 +50,13 @@ def test_the_worker_plans_what_the_planner_would_on_the_handed_over_networks():
     agent = imitating_agent()
     bg = BackgroundPlanner(agent, seed=11)
     try:
-        wait_for(bg._idle.is_set)
+        wait_for(bg.worker.idle.is_set)
         before = {k: v.clone() for k, v in agent.actor.state_dict().items()}
         bg.exchange()                               # the job: the networks as they are now
         agent.update()          # the optimisers step while the worker plans on its copies
         assert not all(torch.equal(before[k], v) for k, v in agent.actor.state_dict().items())
-        wait_for(lambda: not bg._done.empty())
-        states, labels = bg._done.queue[0]
+        wait_for(lambda: not bg.worker.done.empty())
+        states, labels = bg.worker.done.queue[0]
         bg.exchange()
         assert bg.plans == 1 and agent._label_memory[-1][1] is labels
     finally:
@@ -103,13 +103,13 @@ def test_labels_planned_before_imitation_ended_are_dropped():
     agent = imitating_agent()
     bg = BackgroundPlanner(agent, seed=0)
     try:
-        wait_for(bg._idle.is_set)
+        wait_for(bg.worker.idle.is_set)
         bg.exchange()
-        wait_for(lambda: not bg._done.empty())
+        wait_for(lambda: not bg.worker.done.empty())
         agent.schedule.set(horizon=0)            # imitation ends
         bg.exchange()
         assert bg.plans == 0 and not agent._label_memory
-        assert bg._jobs.empty(), "no job is handed over outside imitation"
+        assert bg.worker._jobs.empty(), "no job is handed over outside imitation"
     finally:
         bg.close()
     assert not bg.alive
@@ -121,7 +121,7 @@ def test_a_failing_worker_is_reported_by_the_training_thread(monkeypatch):
     try:
         monkeypatch.setattr("gtmbmf_ros.core.background_planner.plan",
                             lambda *a, **k: 1 / 0)
-        wait_for(bg._idle.is_set)
+        wait_for(bg.worker.idle.is_set)
         bg.exchange()
         wait_for(lambda: not bg.alive)
         with pytest.raises(RuntimeError, match="background planner failed: ZeroDivisionError"):

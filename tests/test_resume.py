@@ -85,6 +85,20 @@ def test_stopped_mid_imitation_with_label_memory_is_the_uninterrupted_run(tmp_pa
     assert stages == ["1", "2", "2", "3"], stages
 
 
+def test_stopped_mid_imitation_with_plan_overlap_is_the_uninterrupted_run(tmp_path):
+    # a planner call is in flight at the stop: the checkpoint keeps its labels and the
+    # worker's generator, so the resumed run fits what the uninterrupted one does
+    over = {"horizon": 2, "updates_per_step": 2, "plan_overlap": True}
+    train(tmp_path / "straight", total_steps=800, **over)
+    train(tmp_path / "stopped", total_steps=400, **over)
+    ck = load_checkpoint(tmp_path / "stopped" / "checkpoint.pt")
+    assert ck["agent"]["plan_overlap"]["labels"] is not None
+    train(tmp_path / "stopped", total_steps=800, resume=True, **over)
+    for name in ("episodes.csv", "evals.csv"):
+        a, b = table(tmp_path / "straight" / name), table(tmp_path / "stopped" / name)
+        assert a == b, name
+
+
 def test_stopped_mid_episode_resumes_that_episode_once(tmp_path, capsys):
     out = tmp_path / "run"
     agent = {}

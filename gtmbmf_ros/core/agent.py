@@ -26,7 +26,7 @@ from .replay_buffer import ReplayBuffer
 from .schedule import PRETRAIN, Schedule
 
 if TYPE_CHECKING:
-    from .background_planner import BackgroundPlanner
+    from .background_planner import BackgroundPlanner, OverlappedPlanner
 
 LR_FIELDS = {"actor_lr": "opt_actor", "critic_lr": "opt_critic", "model_lr": "opt_model"}
 
@@ -42,6 +42,7 @@ class Agent:
     def __init__(self, obs_dim: int, act_dim: int, act_low: np.ndarray, act_high: np.ndarray,
                  cfg: Config, seed: int = 0, device: str | None = None) -> None:
         self.cfg, self.obs_dim, self.act_dim = cfg, obs_dim, act_dim
+        self.seed = seed
         self.algorithm = algorithm(cfg.schedule.algo)   # what to do in each stage
         problem = learner_problem(cfg)
         if problem:
@@ -91,6 +92,9 @@ class Agent:
         self._warm: torch.Tensor | None = None
         # plan_async (decoupled learners): labels from a planner thread instead of plan()
         self.background: BackgroundPlanner | None = None
+        # plan_overlap: the planner calls of imitation on a thread, one call late (made at
+        # the first call, so an agent that never imitates starts no thread)
+        self.overlap: OverlappedPlanner | None = None
 
     # -- acting --------------------------------------------------------------------------
     @property
@@ -180,6 +184,8 @@ class Agent:
         self._labels, self._label_uses = None, 0     # labels are shared within one env step
         if not self.schedule.imitating:     # labels from before a stage change never return
             self._label_memory.clear()
+            if self.overlap is not None:
+                self.overlap.drop()
         if self.background is not None:
             self.background.exchange()
         if self.uses_model() and lc.model_updates_per_step > 0:
@@ -316,13 +322,29 @@ class Agent:
                     torch.cat([a for _, a in self._label_memory]))
         if self._labels is None or self._label_uses % pc.plan_every == 0:
             states = batch.obs[:pc.plan_batch] if pc.plan_batch else batch.obs
-            self._labels = (states, self.plan(states).action)
+            prev = self._overlapped().swap(states) if pc.plan_overlap else None
+            self._labels = prev if prev is not None else (states, self.plan(states).action)
             self._remember_labels(self._labels, pc.label_memory)
         self._label_uses += 1
         if len(self._label_memory) <= 1:
             return self._labels
         return (torch.cat([s for s, _ in self._label_memory]),
                 torch.cat([a for _, a in self._label_memory]))
+
+    def _overlapped(self) -> OverlappedPlanner:
+        if self.overlap is None:
+            from .background_planner import OverlappedPlanner
+            # its own generator: the in-place planner's draws stay what they are
+            self.overlap = OverlappedPlanner(self, seed=self.seed + 2)
+        return self.overlap
+
+    def close(self) -> None:
+        """Stop the planner threads, if any (the agent can still be used: plan_overlap
+        starts its thread again at the next planner call)."""
+        for name in ("background", "overlap"):
+            if getattr(self, name) is not None:
+                getattr(self, name).close()
+                setattr(self, name, None)
 
     def _remember_labels(self, labels: tuple[torch.Tensor, torch.Tensor], size: int) -> None:
         """Keep the newest call's labels among the last ``size`` (a live change of
@@ -376,6 +398,9 @@ class Agent:
             "schedule": self.schedule.state_dict(),
             # label_memory spans env steps: kept, so a resumed run fits what it would have
             "label_memory": [{"states": st, "labels": a} for st, a in self._label_memory],
+            # plan_overlap: the call in flight and the worker's generator, for an exact resume
+            **({"plan_overlap": self.overlap.state_dict()} if self.overlap is not None
+               and self.schedule.imitating else {}),
             "counters": {"env_steps": self.env_steps - len(set(exclude_rows)),
                          "updates": self.updates, "critic_steps": self.critic_steps},
             "rng": {"numpy": self.rng.bit_generator.state, "planner": self.gen.get_state(),
@@ -397,6 +422,10 @@ class Agent:
         self._label_memory = collections.deque(
             ((m["states"].to(self.device), m["labels"].to(self.device))
              for m in state.get("label_memory", ())), maxlen=self.cfg.planner.label_memory)
+        if "plan_overlap" in state and self.cfg.planner.plan_overlap:
+            self._overlapped().load_state_dict(state["plan_overlap"])
+        elif self.overlap is not None:
+            self.overlap.drop()
         self.env_steps = int(state["counters"]["env_steps"])
         self.updates = int(state["counters"]["updates"])
         self.critic_steps = int(state["counters"].get("critic_steps", self.updates))

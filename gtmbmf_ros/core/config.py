@@ -176,6 +176,15 @@ class PlannerConfig:
                              "two calls then see more distinct labels for the same planner "
                              "cost; calls older than the current env step are at most "
                              "label_memory - 1 calls old.", 1, 64)
+    plan_overlap: bool = knob(False, "Imitation: each planner call runs on a second thread "
+                              "while the training thread goes on, and its labels are fitted "
+                              "at the next call's place (one call late; a stage's first call "
+                              "plans in place), so the update does not wait for the planner "
+                              "when a core (or a GPU) is free. Reproducible: the same seed "
+                              "gives the same run, lockstep node and in-process trainer "
+                              "alike, though not the run without it. Not with plan_async "
+                              "(the learner node's free-running planner thread).",
+                              read_only=True)
     plan_precision: str = knob("exact", "exact: the planner's reference float32 arithmetic, "
                                "reproducible to the bit; fast: the same scores up to float "
                                "rounding from a model rollout with the normalisers folded "

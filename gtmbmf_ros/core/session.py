@@ -84,7 +84,12 @@ class Session:
             raise SessionError(f"sources must be distinct and at least one: {list(sources)}")
         if plan_async and lockstep:
             raise SessionError("plan_async needs a decoupled learner (decoupled: true): "
-                               "lockstep training plans in the update, as the trainer does")
+                               "lockstep training plans in the update, as the trainer does "
+                               "(plan_overlap: true puts that planner on a thread, "
+                               "reproducibly)")
+        if plan_async and cfg.planner.plan_overlap:
+            raise SessionError("plan_async and plan_overlap are two ways to put the planner "
+                               "on a thread: set one of them")
         self.cfg, self.spaces, self.lockstep = cfg, spaces, lockstep
         self.log = log or PrintLog()
         self.clock = clock
@@ -283,8 +288,7 @@ class Session:
 
     def close(self) -> None:
         """Stop the planner thread, if any (the caller has stopped calling train_step)."""
-        if self.agent.background is not None:
-            self.agent.background.close()
+        self.agent.close()
 
     def train_step(self) -> Due | None:
         """One ``update()`` owed to an ingested transition (``lockstep=False``), or None when

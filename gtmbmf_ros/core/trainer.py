@@ -146,7 +146,10 @@ class Trainer:
         finally:
             self._bar.close()
             self._bar = None
-        failed = bool(tc.checkpoint_every) and not s.save(s.snapshot(), final=True)
+        try:
+            failed = bool(tc.checkpoint_every) and not s.save(s.snapshot(), final=True)
+        finally:
+            s.close()
         s.plot()
         return Progress(self.agent.schedule.episode, self.agent.env_steps, s.evals.rows,
                         s.best_eval, stopped, failed)
