@@ -18,7 +18,7 @@ from gtmbmf_ros.core.session import Session, SessionError
 from gtmbmf_ros.core.trainer import Trainer
 
 from test_core_background_planner import imitating_agent, planner_threads
-from test_core_session import SMALL, SPACES, Lines
+from test_core_session import SMALL, SPACES, Lines, Stream, feed
 from test_resume import ROOT, TINY, table
 
 OVERLAP = {"plan_overlap": True, "updates_per_step": 2, "plan_every": 1}
@@ -108,4 +108,23 @@ def test_plan_async_with_plan_overlap_is_refused_in_one_line(tmp_path):
         Session(cfg, SPACES, [""], out_dir=tmp_path / "run", log=Lines(), lockstep=False,
                 plan_async=True)
     assert "\n" not in str(err.value)
+    assert not planner_threads()
+
+
+def test_a_lockstep_session_imitates_on_the_threads_calls_and_counts_them(tmp_path):
+    cfg = load_config("config/pendulum.yaml", {**SMALL, "learning_starts": 20, "horizon": 3,
+                                               **OVERLAP})
+    s = Session(cfg, SPACES, [""], out_dir=tmp_path, log=Lines())
+    st = Stream()
+    try:
+        feed(s, "", st.rows(30) + st.rows(30))      # stage 1, then 30 imitation steps
+        assert s.agent.schedule.stage == 2
+        status = s.status()
+        # 30 env steps x UTD 2 calls, each handed to the thread (the first also planned in
+        # place); the last may still be in flight
+        assert status["overlap_plans"] in (59, 60), status
+        assert "imitation_loss" in s.agent.last_losses
+        assert len(planner_threads()) == 1
+    finally:
+        s.close()
     assert not planner_threads()

@@ -89,7 +89,8 @@ LEARNER_PARAMS = (
              "a second thread (copies of the networks, refreshed between updates), so an "
              "update() never waits for a plan; the actor fits the newest label_memory plans "
              "(plan_every does not apply). For a CPU with a core to spare or a GPU; not "
-             "reproducible to the bit. Needs decoupled: true.", read_only=True),
+             "reproducible to the bit. Needs decoupled: true (lockstep: plan_overlap, the planner "
+             "on a thread one call late, reproducibly).", read_only=True),
     _learner("max_owed_updates", int, 1000, "decoupled: at most this many update() calls may "
              "be owed to transitions received; beyond that the excess is forgiven (never run, "
              "counted as forgiven_updates in learner_status), so a learner slower than the "

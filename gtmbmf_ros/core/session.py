@@ -195,6 +195,8 @@ class Session:
                   "weights_age_s": round(self.clock() - self._weights_at, 3), **a.last_losses}
         if a.background is not None:
             values["async_plans"] = a.background.plans
+        if a.overlap is not None:
+            values["overlap_plans"] = a.overlap.worker.calls
         if len(self.sources) > 1:
             for s in self.sources.values():
                 values[f"ingested{s.name}"] = s.state.ingested
