@@ -180,10 +180,10 @@ class PlannerConfig:
                               "while the training thread goes on, and its labels are fitted "
                               "at the next call's place (one call late; a stage's first call "
                               "plans in place), so the update does not wait for the planner "
-                              "when a core (or a GPU) is free. Reproducible: the same seed "
-                              "gives the same run, lockstep node and in-process trainer "
-                              "alike, though not the run without it. Not with plan_async "
-                              "(the learner node's free-running planner thread).",
+                              "when a core (or a GPU) is free. Reproducible: a run depends on "
+                              "its seed, not on thread timing, and resumes exactly (it is "
+                              "not the run without plan_overlap). Not with plan_async (the "
+                              "learner node's free-running planner thread).",
                               read_only=True)
     plan_precision: str = knob("exact", "exact: the planner's reference float32 arithmetic, "
                                "reproducible to the bit; fast: the same scores up to float "
