@@ -1,7 +1,8 @@
 # Effective parameters of config/pendulum_sac.yaml when it was added (dataclass and node
 # defaults + the file), pinned literally like the other tasks (tests/test_params_files.py).
 # config/pendulum.yaml's values plus learner sac, blend_horizon 15, plan_every 4,
-# label_memory 4 and plan_precision fast (docs/results.md, "Sessions 16-17").
+# label_memory 4 and plan_precision fast (docs/results.md, "Sessions 16-17"); plan_overlap
+# true since session 25 ("Session 25").
 /**:
   ros__parameters:
     actor_hidden:
@@ -46,6 +47,7 @@
     plan_every: 4
     label_memory: 4
     plan_precision: fast
+    plan_overlap: true
     algo: gtmbmf
     pretrain_episodes: 2
     horizon: 10
