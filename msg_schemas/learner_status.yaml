@@ -35,4 +35,6 @@ keys:
   - {key: backlog, units: count, doc: "decoupled: update() calls owed to received transitions, plus the inbox (bounded by max_owed_updates)"}
   - {key: forgiven_updates, units: count, doc: "decoupled: owed update() calls dropped over max_owed_updates (never run)"}
   - {key: weights_age_s, units: s, doc: seconds since the actor was last published}
+  - {key: async_plans, units: count, doc: "plan_async: planner-thread plans delivered into the label memory (only with plan_async)"}
+  - {key: overlap_plans, units: count, doc: "plan_overlap: planner calls the planner thread has made (only with plan_overlap)"}
   - {key: "dropped/<topic>/<cause>", units: count, doc: "messages rejected by the codec, see DropCounter"}
