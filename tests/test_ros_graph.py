@@ -64,11 +64,14 @@ def test_three_node_training_run(ros_env, probe, tmp_path):
 
 def test_three_node_sac_run(ros_env, probe, tmp_path):
     """learner sac through the graph: the policy node takes SAC's Gaussian actor off the wire
-    (none refused) and acts with it through every stage and an evaluation."""
+    (none refused) and acts with it through every stage and an evaluation. With plan_overlap,
+    as config/pendulum_sac.yaml: the lockstep learner's planner calls run on its thread, and
+    the node still exits 0."""
     probe.listen("transition", DIMS)
     probe.listen("policy_status", status=True)
+    probe.listen("learner_status", status=True)
     procs = graph.start(ros_env, tmp_path, learner="sac", total_steps=600, horizon=1,
-                        eval_every=3, num_samples=8)
+                        eval_every=3, num_samples=8, plan_overlap=True)
     assert procs["learner"].wait(480) == 0, ros_env.all_output()
     want = 600 + 2 * 200                                    # evals at 0 and 3 episodes
     probe.wait_for(lambda: len(probe.messages("transition")) >= want, 60,
@@ -85,3 +88,6 @@ def test_three_node_sac_run(ros_env, probe, tmp_path):
     refused = {k for s in statuses for k in s if k.startswith("dropped/actor_weights")}
     assert not refused, refused
     assert int(statuses[-1]["random_phase"]) == 0
+    plans = [int(s["overlap_plans"]) for s in probe.messages("learner_status")
+             if "overlap_plans" in s]
+    assert plans and max(plans) > 0, plans
