@@ -143,6 +143,14 @@ def test_packed_transfer_keeps_every_field():
     ("gtmbmf", {}), ("mpc", {}), ("mve", {}), ("gtmbmf", {"plan_sampling": "mixed"}),
     ("gtmbmf", {"include_policy": True, "termination_head": True, "twin_critic": True,
                 "target_noise": 0.2}),
+    # config/pendulum_sac.yaml's paths: SAC's learner, the blend into stage 3, cheap labels
+    ("gtmbmf", {"learner": "sac", "twin_critic": True, "blend_horizon": 3, "plan_every": 2,
+                "label_memory": 2, "plan_precision": "fast"}),
+    ("gtmbmf", {"blend_horizon": 3, "q_filter": True, "critic_layer_norm": True}),
+    ("gtmbmf", {"plan_precision": "bf16", "plan_rescore": 2}),
+    ("gtmbmf", {"planner": "cem", "plan_iterations": 2}),
+    ("gtmbmf", {"planner": "mppi", "plan_iterations": 2}),
+    ("ddpg", {"learner": "sac"}),
 ])
 def test_no_tensor_is_made_off_the_agents_device(algo, extra):
     """With torch's default device set to ``meta``, any tensor created without naming the
@@ -153,7 +161,7 @@ def test_no_tensor_is_made_off_the_agents_device(algo, extra):
         cfg.set_flat(name, value)
     agent = Agent(3, 1, LOW, HIGH, cfg, 0)
     drive(agent, 30)                  # optimiser state exists, imitation (or MPC) under way
-    with torch.device("meta"):
-        actions = drive(agent, 30, seed=1)
+    with torch.device("meta"):        # on through the rest of imitation into stage 3
+        actions = drive(agent, 70, seed=1)
     assert all(np.isfinite(a).all() for a in actions)
-    assert agent.schedule.stage in (2, 3)
+    assert agent.schedule.stage == (2 if algo == "mpc" else 3)
