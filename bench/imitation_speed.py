@@ -17,12 +17,15 @@ as the schedule does (H drops by 1 every E_rd episodes).
 called the way that revision's Agent.plan called it); every other variant runs this tree's
 code. In the same run: the one-thread float32 matmul peak (256x256x256) and each variant's
 planner GFLOP/s (the FLOPs of its rollouts and terminal values over the CPU time of its
-planner calls). ``--labels N``: on N imitation plans (H 10 down to 1) of the new config, how
-often precision=fast picks the same label as precision=exact. ``--profile``: where one planner call's CPU time goes (c842707's code, this code's exact,
-fast and bf16 precision) at H 10 and 1, and the rest of an env step's update. ``--compile``:
-torch.compile of
-the model step (inductor, needs a C++ compiler): compile time and per-step cost next to the
-eager step and precision=fast's feature-major step, 8,192 rows (B 64 x K 128).
+planner calls), and the same for the rest of an env step (the learner's updates, counted by
+torch's FlopCounterMode, over the CPU time the planner did not take).
+
+``--labels N``: on N imitation plans (H 10 down to 1) of the new config, how often
+precision=fast picks the same label as precision=exact. ``--profile``: where one planner
+call's CPU time goes (c842707's code, this code's exact, fast and bf16 precision) at H 10 and
+1, and the rest of an env step's update. ``--compile``: torch.compile of the model step
+(inductor, needs a C++ compiler): compile time and per-step cost next to the eager step and
+precision=fast's feature-major step, 8,192 rows (B 64 x K 128).
 """
 from __future__ import annotations
 
@@ -149,6 +152,25 @@ class Run:
             self.plans += calls
             self.plan_cpu += worker.cpu_s - cpu0
             self.plan_flops += calls * plan_flops(agent, agent.cfg.planner.plan_batch)
+
+    def learner_flops(self) -> float:
+        """FLOPs of one imitation-stage update() outside the planner (torch's count of the
+        matmuls, forward and backward), on a copy of this variant's agent at H 5."""
+        from torch.utils.flop_counter import FlopCounterMode
+        cfg = copy.deepcopy(self.cfg)
+        cfg.planner.plan_overlap = False        # the planner's FLOPs are counted apart
+        agent = Agent(*env_spaces(self.env), cfg, seed=0)
+        agent.load_state_dict(copy.deepcopy(self.agent.state_dict()))
+        agent.schedule.set(stage=2, horizon=5)
+        batch = agent.buffer.sample(cfg.learn.batch_size, np.random.default_rng(0))
+        states = batch.obs[:cfg.planner.plan_batch] if cfg.planner.plan_batch else batch.obs
+        labels = agent.plan(states)
+        agent.plan = lambda _states: labels
+        agent.update()                          # label_memory filled as in a running stage
+        with FlopCounterMode(display=False) as counter:
+            agent.update()
+        agent.close()
+        return float(counter.get_total_flops())
 
     def stage_rate(self, clock: dict[int, float]) -> float:
         """Env steps/s over a stage that spends equally many steps at every horizon."""
@@ -396,15 +418,21 @@ def main() -> None:
     print(f"\nimitation stage, shipped pendulum config, horizons {horizons}, "
           f"{args.rounds} x {args.steps} env steps per horizon per variant, 1 thread")
     print("| variant | env steps/s (CPU) | x today | env steps/s (wall) | x today | "
-          "planner calls per env step | planner ms (CPU) | planner GFLOP/s |")
-    print("|---|---|---|---|---|---|---|---|")
+          "planner calls per env step | planner ms (CPU) | planner GFLOP/s | "
+          "rest of the step: GFLOP, ms (CPU), GFLOP/s |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for run in runs:
         cpu, wall = run.stage_rate(run.cpu), run.stage_rate(run.wall)
         n = sum(run.steps.values())
+        # the learner's updates, env step and act: the CPU time the planner did not take
+        rest_s = (sum(run.cpu.values()) - run.plan_cpu) / n
+        rest_flops = run.learner_flops()
         print(f"| {run.name} | {cpu:.2f} | {cpu / ref.stage_rate(ref.cpu):.2f} | {wall:.2f} | "
               f"{wall / ref.stage_rate(ref.wall):.2f} | {run.plans / n:.2f} | "
               f"{run.plan_cpu / max(run.plans, 1) * 1e3:.1f} | "
-              f"{run.plan_flops / max(run.plan_cpu, 1e-9) / 1e9:.1f} |")
+              f"{run.plan_flops / max(run.plan_cpu, 1e-9) / 1e9:.1f} | "
+              f"{rest_flops / 1e9:.2f}, {rest_s * 1e3:.1f}, "
+              f"{rest_flops / max(rest_s, 1e-9) / 1e9:.1f} |")
     for run in runs:
         print(f"  {run.name}: CPU s per env step by H: " + ", ".join(
             f"H{h} {run.cpu[h] / run.steps[h]:.3f}" for h in horizons))
