@@ -2,7 +2,9 @@
 # planner and schedule, with SAC's actor and soft critic under every stage (issue 17 items 2
 # and 5, beyond the paper). docs/results.md "Session 21": eval at 50k steps 4,784 / 4,047 /
 # 4,343 (median 4,343, seeds 0-2; target 3,500, issue 17's 5,500 missed) against
-# config/half_cheetah.yaml's 2,844 (cem: 3,962) and SB3 SAC's 3,506 (rl-zoo, seed 0).
+# config/half_cheetah.yaml's 2,844 (cem: 3,962) and SB3 SAC's 3,506 (rl-zoo, seed 0);
+# "Session 26": our SAC alone with these settings (no model, no imitation) 4,121 (median of 3),
+# so most of the lead over SB3 SAC is SAC's settings, the imitation stage's share about 5 %.
 #   ROS:    python -m gtmbmf_ros.launch --params-file config/half_cheetah_sac.yaml
 #   no ROS: python -m gtmbmf_ros.core.trainer --config config/half_cheetah_sac.yaml
 /**:
