@@ -12,10 +12,11 @@ def test_gtmbmf_improves_on_mujoco_pendulum(tmp_path):
     # This test asks for a clear improvement through every stage, not for the shipped
     # config's sample efficiency (docs/results.md), so it runs the cheap imitation labels:
     # K 64, one planner call per env step shared by its 4 updates (fast labels, the last 4
-    # calls' labels together); the imitation stage costs about a tenth of the shipped one's
-    cfg = load_config("config/pendulum.yaml", {"total_steps": 3000, "eval_every": 3,
+    # calls' labels together); the imitation stage costs about a tenth of the shipped one's.
+    # H 5: stages 1, 2 and 3 within 1,800 steps (stage 3 from 1,400)
+    cfg = load_config("config/pendulum.yaml", {"total_steps": 1800, "eval_every": 3,
                                                 "eval_episodes": 5, "checkpoint_every": 0,
-                                                "seed": 1, "num_samples": 64,
+                                                "seed": 1, "num_samples": 64, "horizon": 5,
                                                 "plan_every": 4, "plan_precision": "fast",
                                                 "label_memory": 4})
     Trainer(cfg, tmp_path, quiet=True).train()
