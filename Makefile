@@ -4,7 +4,8 @@
 #                    versions in constraints.txt, and make $(VENV) an ament prefix
 #                    (`source $(VENV)/setup.bash` or activating it: ros2 run / ros2 launch)
 #   make bench-venv  the same plus the benchmarks' extra (.[bench]: stable-baselines3)
-#   make test        run the test suite inside a loopback-only network namespace
+#   make test        run the test suite inside a loopback-only network namespace, on
+#                    two pytest-xdist workers (TEST_JOBS=N for another count, 0: one process)
 #   make run         start the node graph (plain-Python launcher)
 #   make train       train on the pendulum without ROS (core trainer)
 #   make bench       run the benchmark scripts
@@ -105,8 +106,14 @@ $(BENCH_STAMP): $(STAMP)
 	$(PY) -c 'import torch, stable_baselines3; print("bench venv ok: torch", torch.__version__, "| stable-baselines3", stable_baselines3.__version__)'
 	touch $@
 
+# pytest-xdist workers (0: one process, no xdist). Each ROS test claims its own domain id and
+# run directory, so workers never share a graph; on 2 cores 2 workers take about two thirds
+# of the serial time (docs/results.md, "The test suite's time"). More workers than cores
+# slow the real-time and restart tests, which wait on wall-clock deadlines.
+TEST_JOBS ?= 2
+
 test: venv
-	tools/in_netns.sh $(PY) -m pytest -q tests
+	tools/in_netns.sh $(PY) -m pytest -q -n $(TEST_JOBS) tests
 
 run: venv
 	$(PY) -m gtmbmf_ros.launch

@@ -74,10 +74,12 @@ setup(
         # build) and pygame-ce (gymnasium.envs.box2d imports it even without rendering)
         "box2d": ["gymnasium[box2d]==1.4.0"],
         # tests only: mcap_ros2 reads the bags back independently of our reader; colcon
-        # checks that the package builds as ament_python (tests/test_packaging.py)
+        # checks that the package builds as ament_python (tests/test_packaging.py);
+        # pytest-xdist runs the suite on both cores (`make test TEST_JOBS=...`)
         "test": [
             "pytest",
             "pytest-timeout",
+            "pytest-xdist",
             "mcap-ros2-support",
             "colcon-core",
             "colcon-ros",
