@@ -203,6 +203,8 @@ def test_two_sources_interleaved_checkpoint_holds_whole_episodes_only(tmp_path):
                                                 "eval_blocks": 0, "eval_due": 0,
                                                 "ingested": 0}
     assert snap["session"]["left_out"] == {"/b": 25}
+    s.save(snap, final=True)        # a named source is named in the log line
+    assert "the unfinished episode of /b (25 steps) is left out" in s.log.text("info")
     p = s.progress("/b")            # the open episode counts as if it had just ended
     assert (p.ingested, p.train_episodes, p.train_steps) == (25, 1, 25)
     # the normalisers leave the open rows out too
@@ -308,7 +310,8 @@ def test_resume_continues_counts_logs_and_wall_time(tmp_path):
     t[0] += 40.0
     feed(s, "", st.rows(25) + st.rows(25, last=False)[:10])   # a third one, unfinished
     s.save(s.snapshot(), final=True)
-    assert "left out and runs again on resume" in s.log.text("info")
+    assert "the unfinished episode (10 steps) is left out and runs again on resume" \
+        in s.log.text("info")
     with open(tmp_path / "episodes.csv", "a") as f:       # a row written after the snapshot
         f.write("2,60,-1.0,10,2,1,41.0,\n")
     t[0] = 5.0                                             # another process, another clock

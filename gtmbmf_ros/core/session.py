@@ -529,8 +529,10 @@ class Session:
             return False
         if final:
             s, c = payload["session"], payload["agent"]["counters"]
-            left = "".join(f"; the unfinished episode of {k} ({n} steps) is left out and runs "
-                           "again on resume" for k, n in s.get("left_out", {}).items())
+            # the source of this node's own namespace ('.') needs no name in a log line
+            left = "".join(f"; the unfinished episode{'' if k == '.' else ' of ' + k} ({n} "
+                           "steps) is left out and runs again on resume"
+                           for k, n in s.get("left_out", {}).items())
             self.log.info(f"final checkpoint written: {self.ckpt_path} ({s['episodes']} "
                           f"episodes, {c['env_steps']} env steps){left}")
         return True
