@@ -1,11 +1,10 @@
 # GT-Mb-Mf with SAC as the learner on the MuJoCo pendulum: the settings that hold -200 best
-# once reached (issue 17 item 6), beyond the paper: config/pendulum.yaml's values plus six
-# lines. docs/results.md "Session 25" (2,400 steps, 10-episode eval after every episode,
-# 18 seeds): first / sustained (every later eval >= -200) median 800 / 800 steps against
-# DDPG's (config/pendulum.yaml with algo: ddpg) 1,200 / 1,500; holds -200 to 2,400 on 17 of
-# 18 (DDPG 15); sustained later than DDPG on 3 seeds of 18 (without plan_overlap, "Sessions
-# 16-17": the same medians, later on 2). Its imitation stage runs 1.6x as fast as
-# config/pendulum.yaml's on one core, 2.7x on two.
+# once reached (issue 17 item 6), beyond the paper: config/pendulum.yaml's values plus seven
+# lines. docs/results.md "Session 28" (2,400 steps, 10-episode eval after every episode,
+# 18 seeds): first / sustained (every later eval >= -200) median 600 / 600 steps against
+# DDPG's (config/pendulum.yaml with algo: ddpg) 1,200 / 1,500; holds -200 to 2,400 on 18 of
+# 18 (DDPG 15); sustained later than DDPG on 1 seed of 18. Its imitation stage runs about
+# 1.6x as fast as config/pendulum.yaml's on one core, 2.7x on two.
 #   ROS:    python -m gtmbmf_ros.launch --params-file config/pendulum_sac.yaml
 #   no ROS: python -m gtmbmf_ros.core.trainer --config config/pendulum_sac.yaml
 /**:
@@ -41,6 +40,10 @@
     # the planner calls on a second thread, each fitted one call late (reproducible): 1.7x
     # the imitation stage's env steps per second on two cores, the same medians over 18 seeds
     plan_overlap: true
+    # the world model fitted before it plans: at one update per env step it has had 145 when
+    # imitation begins, and its 10-step open-loop error on held-out random-action episodes is
+    # 5x what 8 per step leave (bench/model_fit.py); 8 cost under a millisecond each
+    model_updates_per_step: 8
 /sim:
   ros__parameters: {}
 /policy:

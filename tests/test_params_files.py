@@ -312,11 +312,11 @@ def test_trainer_cli_exits_2_on_a_bad_config(tmp_path, argv, reason):
 # a shipped variant file is the bench run docs/results.md measured: its base file with the
 # run's overrides (paper_bench --variants ...), nothing else but its out_dir
 MEASURED_VARIANTS = {
-    # item 6, "Session 25": paper_bench --variants "sacfastpe4m4b15ov:..." (without
-    # plan_overlap: "Sessions 16-17")
+    # item 6, "Session 28": paper_bench --variants "m8:..." (without
+    # model_updates_per_step: "Session 25", without plan_overlap as well: "Sessions 16-17")
     "pendulum_sac": ("pendulum", {"learner": "sac", "plan_precision": "fast", "plan_every": 4,
                                   "label_memory": 4, "blend_horizon": 15,
-                                  "plan_overlap": True}),
+                                  "plan_overlap": True, "model_updates_per_step": 8}),
     # "Session 21": --variants "sac:learner=sac,policy_delay=1"; that run also kept
     # target_noise 0.2, which SAC does not read (the only reader is DDPG's TD target)
     "half_cheetah_sac": ("half_cheetah", {"learner": "sac", "policy_delay": 1,
