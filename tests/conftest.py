@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # `import rosnet` from tests
 import rosnet  # noqa: E402
@@ -25,6 +26,18 @@ def _ros_gate():
         pytest.fail(problem, pytrace=False)
     if importlib.util.find_spec("rclpy") is None:
         pytest.skip("rclpy is not installed (venv without the ROS wheels / sourced ROS 2)")
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Every test starts on one torch intra-op thread, as the trainer and the nodes run
+    (``threads``' default). torch's own default is a thread per core: with two pytest-xdist
+    workers on two cores the small layers of these tests wait on each other's thread pools
+    (tests/test_bench_model_fit.py beside another busy process: 91 s on two threads, 5 s on
+    one), and a test's arithmetic would depend on whether an in-process trainer (which sets
+    one thread for good) ran before it in the same worker."""
+    torch.set_num_threads(1)
+    yield
 
 
 @pytest.fixture(autouse=True)

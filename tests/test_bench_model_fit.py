@@ -3,7 +3,6 @@ stop where stage 2 begins, and the held-out verdict must see a model fit better.
 import sys
 from pathlib import Path
 
-import pytest
 import torch
 
 from gtmbmf_ros.core.config import load_config
@@ -16,16 +15,6 @@ from model_fit import after_stage1, held_out, judge  # noqa: E402
 SMALL = {"actor_hidden": [16], "critic_hidden": [16], "model_hidden": [32], "batch_size": 32,
          "pretrain_episodes": 1, "random_steps": 100, "learning_starts": 50,
          "updates_per_step": 1}
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """The bench's own setting: tiny layers on two intra-op threads beside a busy core spend
-    their time waiting for each other."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def test_stops_where_imitation_begins_with_the_configured_model_updates():
