@@ -2,7 +2,8 @@
 # defaults + the file), pinned literally like the other tasks (tests/test_params_files.py).
 # config/pendulum.yaml's values plus learner sac, blend_horizon 15, plan_every 4,
 # label_memory 4 and plan_precision fast (docs/results.md, "Sessions 16-17"); plan_overlap
-# true since session 25 ("Session 25").
+# true since session 25 ("Session 25"); model_updates_per_step 8 since session 28
+# ("Session 28").
 /**:
   ros__parameters:
     actor_hidden:
@@ -24,7 +25,7 @@
     learning_starts: 256
     random_steps: 400
     updates_per_step: 4
-    model_updates_per_step: 1
+    model_updates_per_step: 8
     exploration_noise: 0.1
     learner: sac
     twin_critic: false
