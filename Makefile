@@ -115,11 +115,13 @@ TEST_JOBS ?= 2
 test: venv
 	tools/in_netns.sh $(PY) -m pytest -q -n $(TEST_JOBS) tests
 
+# the main job: the launcher's default params file (gtmbmf_ros/launch.py MAIN_PARAMS_FILE),
+# the pendulum config that holds -200; make train runs the same file in-process
 run: venv
 	$(PY) -m gtmbmf_ros.launch
 
 train: venv
-	$(PY) -m gtmbmf_ros.core.trainer --config config/pendulum.yaml
+	$(PY) -m gtmbmf_ros.core.trainer --config config/pendulum_sac.yaml
 
 # the exact versions of everything in the venv; run it in a bench-venv so the bench extra is
 # pinned too. torch keeps no local build label (+cpu): TORCH_PIP_ARGS may pick another build.

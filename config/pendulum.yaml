@@ -1,4 +1,4 @@
-# GT-Mb-Mf on the MuJoCo pendulum (the `make run` / `make train` task): only what differs from
+# GT-Mb-Mf on the MuJoCo pendulum with the paper's learner (DDPG): only what differs from
 # the defaults, which follow the paper (README "Parameters"). Every parameter of the run, with
 # its meaning: python -m gtmbmf_ros.core.docgen --dump config/pendulum.yaml
 #   ROS:    python -m gtmbmf_ros.launch --params-file config/pendulum.yaml
@@ -11,7 +11,7 @@
   ros__parameters:
     env_id: gtmbmf/MujocoPendulum-v0  # the task (the default; named so the file says it)
     out_dir: runs/pendulum
-    total_steps: 4000         # a few minutes for make run; -200 is reached by about 800
+    total_steps: 4000         # a few minutes; -200 is reached by about 800
     # stage 1: two episodes of random actions (E_p 2 x 200 steps)
     pretrain_episodes: 2
     random_steps: 400

@@ -1,7 +1,8 @@
-# GT-Mb-Mf with SAC as the learner on the MuJoCo pendulum: the settings that hold -200 best
-# once reached (issue 17 item 6), beyond the paper: config/pendulum.yaml's values plus seven
-# lines. docs/results.md "Session 28" (2,400 steps, 10-episode eval after every episode,
-# 18 seeds): first / sustained (every later eval >= -200) median 600 / 600 steps against
+# GT-Mb-Mf with SAC as the learner on the MuJoCo pendulum, the main job (make run, make
+# train, the launchers' default): the settings that hold -200 best once reached (issue 17
+# item 6), beyond the paper: config/pendulum.yaml's values plus seven lines.
+# docs/results.md "Session 28" (2,400 steps, 10-episode eval after every episode, 18 seeds):
+# first / sustained (every later eval >= -200) median 600 / 600 steps against
 # DDPG's (config/pendulum.yaml with algo: ddpg) 1,200 / 1,500; holds -200 to 2,400 on 18 of
 # 18 (DDPG 15); sustained later than DDPG on 1 seed of 18. Its imitation stage runs about
 # 1.6x as fast as config/pendulum.yaml's on one core, 2.7x on two.

@@ -1,6 +1,6 @@
 """Plain-Python launcher: the sim, policy and learner nodes as separate processes.
 
-    python -m gtmbmf_ros.launch [--params-file config/pendulum.yaml] [record:=true]
+    python -m gtmbmf_ros.launch [--params-file config/pendulum_sac.yaml] [record:=true]
                                 [--pairs N | pairs:=N] [evaluator:=true]
                                 [--set total_steps=4000 ...]
                                 [--out runs/ros_pendulum] [--dry-run]
@@ -66,6 +66,10 @@ MAX_PAIRS = 100             # so training seeds (< seed + 100 * 10_000) stay cle
 POLICY_SEED_DEFAULT = node_param("policy", "policy_seed").default
 EXIT_REFUSED = 2            # as the trainer: the input was refused, nothing started
 OUTPUTS = ("episodes.csv", "evals.csv", "curve.png", "checkpoint.pt")
+# The main job's params file (`make run`, and the default here and in launch/train.launch.py):
+# the pendulum config that holds -200 once it reaches it (docs/results.md "Session 28", 18
+# seeds). config/pendulum.yaml, the paper's learner, can fall back below -200 after reaching it.
+MAIN_PARAMS_FILE = "pendulum_sac.yaml"
 PR_SET_PDEATHSIG = 1        # linux/prctl.h
 
 
@@ -284,7 +288,7 @@ class Run:
 def prepare(args: argparse.Namespace) -> Run:
     """Validate everything the run needs, in the order a user fixes it; LaunchError first
     problem. Only the last step (the run directory) may create anything."""
-    params_file = args.params_file or share_dir("config") / "pendulum.yaml"
+    params_file = args.params_file or share_dir("config") / MAIN_PARAMS_FILE
     params = read_params_file(params_file)
     overrides = parse_sets(args.set)
     check_routes(overrides, args.record)
@@ -418,7 +422,7 @@ class _Parser(argparse.ArgumentParser):
 def parse_args(argv: list[str]) -> argparse.Namespace:
     ap = _Parser(prog="gtmbmf_ros.launch", description=__doc__.split("\n")[0])
     ap.add_argument("--params-file", type=Path, default=None,
-                    help="ROS params file (default: the packaged config/pendulum.yaml)")
+                    help=f"ROS params file (default: the packaged config/{MAIN_PARAMS_FILE})")
     ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                     help="override a parameter, e.g. --set total_steps=4000; node-only "
                     "settings (--set lockstep=false) go to their node")

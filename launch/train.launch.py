@@ -80,8 +80,10 @@ def _nodes(context):
 
 
 def generate_launch_description() -> LaunchDescription:
+    from gtmbmf_ros.launch import MAIN_PARAMS_FILE
+
     default_params = PathJoinSubstitution([FindPackageShare("gtmbmf_ros"), "config",
-                                           "pendulum.yaml"])
+                                           MAIN_PARAMS_FILE])
     return LaunchDescription([
         DeclareLaunchArgument("params_file", default_value=default_params,
                               description="ROS params file (shared /** block + per node)"),

@@ -17,6 +17,7 @@ from gtmbmf_ros import launch
 
 ROOT = Path(__file__).resolve().parents[1]
 PENDULUM = ROOT / "config" / "pendulum.yaml"
+MAIN_JOB = ROOT / "config" / launch.MAIN_PARAMS_FILE     # the default params file
 
 
 def _launch(*argv, cwd=ROOT):
@@ -129,10 +130,23 @@ def test_dry_run_prints_the_commands_and_starts_nothing(tmp_path):
     cmds = {n: shlex.split(b.split("\n", 1)[1]) for n, b in zip(names, blocks)}
     for name, cmd in cmds.items():
         assert cmd[:3] == [sys.executable, "-m", f"gtmbmf_ros.nodes.{name.split('/')[0]}"]
-        assert cmd[cmd.index("--params-file") + 1] == str(PENDULUM)
+        assert cmd[cmd.index("--params-file") + 1] == str(MAIN_JOB)
     assert "max_lag:=2" in cmds["sim/env1"] and "max_lag:=2" not in cmds["learner"]
     assert "total_steps:=400" in cmds["sim/env0"] and "total_steps:=400" in cmds["learner"]
     assert not out.exists()
+
+
+def test_make_run_and_make_train_run_the_same_main_job():
+    """`make run` is the launcher on its default params file, `make train` the trainer on the
+    same file, and that file is a shipped config whose learner is SAC (the one that holds
+    -200): a second source of the main job's file would drift."""
+    make = (ROOT / "Makefile").read_text()
+    run = make.split("\nrun: venv\n", 1)[1].split("\n\n", 1)[0].strip()
+    train = make.split("\ntrain: venv\n", 1)[1].split("\n\n", 1)[0].strip()
+    assert run == "$(PY) -m gtmbmf_ros.launch"
+    assert train == f"$(PY) -m gtmbmf_ros.core.trainer --config config/{launch.MAIN_PARAMS_FILE}"
+    doc = yaml.safe_load(MAIN_JOB.read_text())["/**"]["ros__parameters"]
+    assert doc["learner"] == "sac" and doc["env_id"] == "gtmbmf/MujocoPendulum-v0"
 
 
 def test_closing_line_lists_only_outputs_that_exist(tmp_path):
