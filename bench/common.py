@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import platform
+import re
 import time
 from importlib import metadata
 from pathlib import Path
@@ -61,6 +62,20 @@ def run_training(config: str, overrides: dict, out: Path) -> list[dict]:
         Trainer(cfg, out, quiet=True).train()
         done.write_text(json.dumps(overrides))
     return read_csv(out / "evals.csv")
+
+
+def parse_variants(text: str | None) -> dict[str, dict[str, str]]:
+    """``--variants "NAME:k=v,k=v;NAME2:..."`` -> {NAME: {k: value text}}, the one syntax of
+    every bench. A comma inside [...] belongs to a list value (``actor_hidden=[128,128]``).
+    An item that is not NAME:k=v,... stops the bench with one line."""
+    out: dict[str, dict[str, str]] = {}
+    for item in filter(None, (text or "").split(";")):
+        name, _, sets = item.partition(":")
+        pairs = [kv for kv in re.split(r",(?![^\[]*\])", sets) if kv.strip()]
+        if not name.strip() or not pairs or any("=" not in kv for kv in pairs):
+            raise SystemExit(f"--variants: {item!r} is not NAME:key=value,...")
+        out[name.strip()] = {k.strip(): v.strip() for k, v in (kv.split("=", 1) for kv in pairs)}
+    return out
 
 
 def steps_to(evals: list[dict], threshold: float) -> int | None:

@@ -44,7 +44,9 @@ from torch import nn
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 
+import common  # noqa: E402
 from gtmbmf_ros.core.agent import Agent  # noqa: E402
 from gtmbmf_ros.core.config import Config, load_config  # noqa: E402
 from gtmbmf_ros.core.planner import PlannerSettings, plan  # noqa: E402
@@ -345,10 +347,8 @@ def parse_variants(text: str) -> dict[str, dict]:
     """Today's two rows plus 'name:key=value,...' overrides of today's config."""
     import yaml
     out = {k: VARIANTS[k] for k in (BASELINE, "today's config, this code")}
-    for item in filter(None, text.split(";")):
-        name, _, over = item.partition(":")
-        out[name.strip()] = {**TODAY, **{k.strip(): yaml.safe_load(v) for k, v in (
-            kv.split("=", 1) for kv in filter(None, over.split(",")))}}
+    for name, sets in common.parse_variants(text).items():
+        out[name] = {**TODAY, **{k: yaml.safe_load(v) for k, v in sets.items()}}
     return out
 
 

@@ -13,14 +13,13 @@ and IQR over seeds of steps-to-threshold and of the eval return at fixed budgets
 from __future__ import annotations
 
 import argparse
-import re
 import sys
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import run_training, steps_to  # noqa: E402
+from common import parse_variants, run_training, steps_to  # noqa: E402
 
 from gtmbmf_ros.core.results import read_csv  # noqa: E402
 
@@ -141,13 +140,8 @@ def main() -> None:
     budgets = tuple(b for b in budgets if b <= budget) or (budget,)
     if args.variants:
         import yaml
-        variants = {}
-        for item in filter(None, args.variants.split(";")):
-            name, _, sets = item.partition(":")
-            # commas inside [...] belong to a list value (actor_hidden=[400,300])
-            pairs = filter(None, re.split(r",(?![^\[]*\])", sets))
-            variants[name] = {"algo": "gtmbmf", **{k: yaml.safe_load(v) for k, v in (
-                kv.split("=", 1) for kv in pairs)}}
+        variants = {name: {"algo": "gtmbmf", **{k: yaml.safe_load(v) for k, v in sets.items()}}
+                    for name, sets in parse_variants(args.variants).items()}
     elif args.ablation:
         variants = {f"gtmbmf {k}={v}": {"algo": "gtmbmf", k: v}
                     for over in ABLATIONS[args.ablation] for k, v in over.items()}

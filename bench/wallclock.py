@@ -36,6 +36,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(Path(__file__).resolve().parent)]
+import common  # noqa: E402
 
 ENV = "gtmbmf/MujocoPendulum-v0"
 THRESHOLD = -200.0
@@ -69,13 +70,7 @@ def crossings(rows: list[dict], threshold: float = THRESHOLD) -> tuple[dict | No
 
 def parse_variants(text: str | None) -> dict[str, dict[str, str]]:
     """"NAME:k=v,k=v;NAME2:..." -> {"gtmbmf_NAME": {k: v}} (values parsed by the config)."""
-    out = {}
-    for item in filter(None, (text or "").split(";")):
-        name, _, sets = item.partition(":")
-        if not name or not sets:
-            raise SystemExit(f"--variants: {item!r} is not NAME:k=v,...")
-        out[f"gtmbmf_{name}"] = dict(kv.split("=", 1) for kv in sets.split(","))
-    return out
+    return {f"gtmbmf_{name}": sets for name, sets in common.parse_variants(text).items()}
 
 
 def run_ours(method: str, seed: int, budget: int, episodes: int, out: Path,

@@ -23,3 +23,19 @@ def test_each_segment_of_a_resumed_run_is_appended(tmp_path):
     seen = json.loads((out / "machine.json").read_text())
     assert len(seen) == 2 and seen[0]["cpu"] == seen[1]["cpu"]
     assert not list(out.glob("*.tmp"))
+
+
+def test_variants_syntax_is_one_for_every_bench():
+    """`--variants` as paper_bench, imitation_speed and wallclock read it: a list value keeps
+    its commas, spaces around names and keys go, and a malformed item is one line."""
+    import pytest
+
+    from common import parse_variants
+
+    got = parse_variants("h128:learner=sac,actor_hidden=[128,128],plan_every=4; m8 : k=v;")
+    assert got == {"h128": {"learner": "sac", "actor_hidden": "[128,128]", "plan_every": "4"},
+                   "m8": {"k": "v"}}
+    assert parse_variants(None) == {} and parse_variants("") == {}
+    for bad in ("novalue", "name:", ":k=v", "name:k=v,oops"):
+        with pytest.raises(SystemExit, match="is not NAME:key=value"):
+            parse_variants(bad)
