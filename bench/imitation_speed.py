@@ -393,7 +393,8 @@ def main() -> None:
     # a variant with other networks (learner=sac, critic_layer_norm=true) cannot load the
     # shipped config's weights: it starts from a stage 1 of its own, with the same seed
     def networks(cfg):
-        return cfg.learn.learner, cfg.model.critic_layer_norm
+        """What a pre-trained state must match: the learner and every network setting."""
+        return cfg.learn.learner, repr(vars(cfg.model))
 
     states = {networks(base): state}
     runs = []
@@ -402,7 +403,7 @@ def main() -> None:
         if networks(cfg) not in states:
             states[networks(cfg)] = pretrained_state(load_config(
                 CONFIG, {**TODAY, "seed": 0, "learner": cfg.learn.learner,
-                         "critic_layer_norm": cfg.model.critic_layer_norm}))
+                         **vars(cfg.model)}))
         runs.append(Run(name, cfg, states[networks(cfg)],
                         old if name == BASELINE else None))
     peaks, peaks_bf16 = [], []
