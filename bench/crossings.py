@@ -1,6 +1,6 @@
 """First and sustained threshold crossings of finished runs (evals.csv), per run and median.
 
-    .venv/bin/python bench/crossings.py [--threshold -200] [--png F] [--qualify] RUN_DIR ...
+    .venv/bin/python bench/crossings.py [--threshold -200] [--png F] [--qualify] [--reference NAME] RUN_DIR ...
 
 first: env steps of the first eval >= threshold. sustained: env steps after which every later
 eval of the run stays >= threshold (None if the last eval is below: not sustained within the
@@ -8,6 +8,9 @@ run's budget). Runs are grouped by their directory name without the ``_s<seed>``
 unfinished runs (no ``done.json``, the bench scripts' marker) are left out unless ``--partial``.
 ``--png``: per group, the share of its runs at or above the threshold at each eval (what the
 sustained figure summarises) and the median eval return, against env steps.
+``--reference NAME``: for every other group, the seeds it shares with group NAME on which it
+settles later than NAME does (issue 17 item 6's "never later than DDPG on a seed"); a run that
+is not sustained counts as settling after every run that is, and two unsustained runs tie.
 """
 from __future__ import annotations
 
@@ -32,6 +35,22 @@ def sustained(evals: list[dict], threshold: float) -> int | None:
         else:
             at = None
     return at
+
+
+def seed_of(run: str) -> int:
+    """The seed in a run folder's name (``<variant>_s<seed>``)."""
+    return int(re.search(r"_s(\d+)$", run).group(1))
+
+
+def later_seeds(runs: list[tuple[str, int | None]], reference: list[tuple[str, int | None]]
+                ) -> tuple[list[int], int]:
+    """(seeds on which ``runs`` settle later than ``reference``, seeds the two share), from
+    (run name, sustained env steps or None) pairs."""
+    inf = float("inf")
+    ref = {seed_of(r): inf if v is None else v for r, v in reference}
+    own = {seed_of(r): inf if v is None else v for r, v in runs}
+    shared = sorted(set(ref) & set(own))
+    return [s for s in shared if own[s] > ref[s]], len(shared)
 
 
 def plot(groups: dict[str, list[list[dict]]], threshold: float, png: Path) -> None:
@@ -66,6 +85,8 @@ def main() -> None:
     ap.add_argument("--png", type=Path, help="write the share-above-threshold figure here")
     ap.add_argument("--qualify", action="store_true", help="name groups parent/name: runs of "
                     "the same name from different benches (SB3's sac_s0, our sac_s0) apart")
+    ap.add_argument("--reference", help="the group (name as printed) to compare every other "
+                    "group's sustained crossing with, seed by seed")
     ap.add_argument("runs", nargs="+")
     args = ap.parse_args()
     groups: dict[str, list[tuple[str, int | None, int | None, int]]] = {}
@@ -88,6 +109,15 @@ def main() -> None:
                for col in ([r[1] for r in rows], [r[2] for r in rows])]
         print(f"{name}: {len(rows)} runs, median first {med[0]:.0f}, median sustained "
               f"{med[1]:.0f} (inf: not reached / not sustained by the run's last eval)")
+    if args.reference:
+        if args.reference not in groups:
+            sys.exit(f"--reference {args.reference}: no such group (have: {', '.join(groups)})")
+        ref = [(r[0], r[2]) for r in groups[args.reference]]
+        for name, rows in groups.items():
+            if name != args.reference:
+                later, shared = later_seeds([(r[0], r[2]) for r in rows], ref)
+                print(f"{name}: sustained later than {args.reference} on {len(later)} of "
+                      f"{shared} shared seeds {later}")
     if args.png:
         plot(curves, args.threshold, args.png)
         print(f"wrote {args.png}")
